@@ -1,0 +1,1 @@
+"""course_lib.dp (see DESIGN.md)."""

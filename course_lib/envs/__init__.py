@@ -1,0 +1,1 @@
+"""Gymnasium environments of the course, their batched versions and the wrappers of the slides."""

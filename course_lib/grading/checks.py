@@ -1,0 +1,308 @@
+"""A small framework for weighted, time-limited checks of a student's function.
+
+A lab's grader module builds one :class:`Grader` per graded function and registers checks on it::
+
+    grade_discounted_return = Grader("discounted_return", reference=reference_fn)
+
+    @grade_discounted_return.check(points=2)
+    def matches_reference(student):
+        compare_with_reference(student, reference_fn, make_inputs=random_episode)
+
+    @grade_discounted_return.check(points=1, hidden=True)
+    def empty_episode(student):
+        assert_close(student(np.zeros(0), 0.9), 0.0, what="return of an empty episode")
+
+A notebook test cell then reads ``grade_discounted_return(discounted_return)``: it runs the public
+checks, prints one line per check on stdout, and *ends with the points awarded* (a float), which
+nbgrader reads as partial credit. The hidden block of the same cell adds
+``grade_discounted_return(discounted_return, part="hidden")``.
+
+Nothing here writes to stderr: warnings are recorded and reported on stdout, exceptions raised by
+the student's code become a failed check with a one-line message, and a check that runs past its
+time limit is interrupted (SIGALRM, on the main thread) and scores 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import sys
+import threading
+import time
+import traceback
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+PARTS = ("public", "hidden", "all")
+
+
+class CheckFailed(AssertionError):
+    """Raised by a check whose expectation does not hold; its message is shown to the student."""
+
+
+class CheckTimeout(Exception):
+    """Raised inside a check that ran past its time limit."""
+
+
+@dataclass(frozen=True)
+class Check:
+    """One graded expectation about a student's function.
+
+    Attributes:
+        name: short description shown to the student.
+        points: points awarded when the check passes (all or nothing).
+        run: ``run(student_fn)``; returns normally when the check passes, raises otherwise.
+        time_limit: seconds the check may take, student code included.
+        hidden: hidden checks run only in the hidden-tests block of a test cell.
+    """
+
+    name: str
+    points: float
+    run: Callable[[Callable], object]
+    time_limit: float = 10.0
+    hidden: bool = False
+
+
+@dataclass
+class CheckResult:
+    """The outcome of one :class:`Check` (``points`` is 0 or ``max_points``)."""
+
+    name: str
+    points: float
+    max_points: float
+    message: str = ""
+    seconds: float = 0.0
+    hidden: bool = False
+
+    @property
+    def passed(self) -> bool:
+        return self.points == self.max_points
+
+
+@dataclass
+class Grader:
+    """The checks of one graded function.
+
+    Calling the grader on a student's function runs its checks and returns the points earned
+    (a float, so that a notebook test cell ending with the call awards partial credit).
+
+    Attributes:
+        name: the graded function's name, as the lab asks for it.
+        reference: the reference implementation (used by checks, and by tests of the grader).
+        checks: registered checks, in order.
+    """
+
+    name: str
+    reference: Callable | None = None
+    checks: list[Check] = field(default_factory=list)
+
+    def check(self, points: float, *, time_limit: float = 10.0, hidden: bool = False, name=None):
+        """Decorator registering ``fn(student)`` as a check worth ``points``."""
+        if points <= 0:
+            raise ValueError(f"a check must be worth a positive number of points, got {points}")
+
+        def register(fn):
+            title = name or fn.__name__.replace("_", " ")
+            self.checks.append(Check(title, float(points), fn, float(time_limit), hidden))
+            return fn
+
+        return register
+
+    def select(self, part: str = "public") -> list[Check]:
+        """The checks of one part: ``"public"``, ``"hidden"`` or ``"all"``."""
+        if part not in PARTS:
+            raise ValueError(f"part must be one of {PARTS}, got {part!r}")
+        if part == "all":
+            return list(self.checks)
+        return [c for c in self.checks if c.hidden == (part == "hidden")]
+
+    def max_points(self, part: str = "all") -> float:
+        """Total points of the checks of ``part``."""
+        return float(sum(c.points for c in self.select(part)))
+
+    def evaluate(self, student: Callable, part: str = "all") -> list[CheckResult]:
+        """Run the checks of ``part`` on ``student`` and return their results (prints nothing)."""
+        return [run_check(c, student) for c in self.select(part)]
+
+    def __call__(self, student: Callable, part: str = "public", *, verbose: bool = True) -> float:
+        results = self.evaluate(student, part)
+        points = round(sum(r.points for r in results), 6)
+        if verbose:
+            print(format_report(self.name, results, part))
+        return points
+
+
+def run_check(check: Check, student: Callable) -> CheckResult:
+    """Run one check on ``student``, never raising and never writing to stderr."""
+    start = time.perf_counter()
+    caught: list[warnings.WarningMessage] = []
+    try:
+        if not callable(student):
+            raise CheckFailed(f"expected a function, got {type(student).__name__}")
+        with (
+            warnings.catch_warnings(record=True) as caught,
+            contextlib.redirect_stderr(sys.stdout),
+            time_limit(check.time_limit),
+        ):
+            warnings.simplefilter("always")
+            check.run(student)
+        message = ""
+        points = check.points
+    except CheckTimeout:
+        points, message = 0.0, f"took longer than {check.time_limit:g} s (infinite loop?)"
+    except NotImplementedError:
+        points, message = 0.0, "not implemented yet (the function raises NotImplementedError)"
+    except CheckFailed as error:
+        points, message = 0.0, str(error)
+    except AssertionError as error:
+        points, message = 0.0, str(error) or "an assertion failed"
+    except Exception as error:  # the student's code raised: report where, in one line
+        points, message = 0.0, describe_exception(error)
+    if caught and points and check.points:
+        message = f"passed with warning: {caught[0].message}"
+    return CheckResult(
+        check.name, points, check.points, message, time.perf_counter() - start, check.hidden
+    )
+
+
+def describe_exception(error: BaseException) -> str:
+    """``"ValueError: msg (line 12 of cell, in discounted_return)"``: the error and where."""
+    frames = traceback.extract_tb(error.__traceback__)
+    where = ""
+    for frame in reversed(frames):
+        if "course_lib" not in frame.filename.replace("\\", "/").split("/")[-3:-1]:
+            where = f" (line {frame.lineno}, in {frame.name})"
+            break
+    return f"your code raised {type(error).__name__}: {error}{where}"
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float):
+    """Raise :class:`CheckTimeout` in the block after ``seconds`` (main thread, Unix only)."""
+    usable = (
+        seconds
+        and seconds > 0
+        and hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield
+        return
+
+    def on_alarm(signum, frame):
+        raise CheckTimeout()
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def format_report(name: str, results: Sequence[CheckResult], part: str = "public") -> str:
+    """A few lines for the student: one per check, then the total."""
+    earned = sum(r.points for r in results)
+    total = sum(r.max_points for r in results)
+    label = {"public": "", "hidden": " (hidden checks)", "all": ""}[part]
+    lines = [f"{name}{label}: {earned:g} / {total:g} points"]
+    for r in results:
+        mark = "PASS" if r.passed else "FAIL"
+        line = f"  [{mark}] {r.name} ({r.points:g}/{r.max_points:g})"
+        if r.message:
+            line += f": {r.message}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
+# Helpers for writing checks
+
+
+def fresh_rng(seed: int | None = None) -> np.random.Generator:
+    """A generator for check inputs: fresh entropy each grading unless ``seed`` is given."""
+    return np.random.default_rng(seed)
+
+
+def short(value, limit: int = 120) -> str:
+    """A compact one-line repr of an input or output for a failure message."""
+    if isinstance(value, np.ndarray):
+        with np.printoptions(precision=4, threshold=12, edgeitems=3, suppress=True):
+            text = f"array(shape={value.shape}, {np.array2string(value, separator=', ')})"
+    else:
+        text = repr(value)
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def as_array(value, what: str) -> np.ndarray:
+    """Convert a student's output to a float array, or fail with a clear message."""
+    try:
+        if hasattr(value, "detach"):  # torch tensor
+            value = value.detach().cpu().numpy()
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise CheckFailed(f"{what}: expected numbers, got {short(value)} ({error})") from None
+    return array
+
+
+def assert_close(actual, expected, *, what: str, rtol: float = 1e-6, atol: float = 1e-8):
+    """Fail with a message naming ``what`` unless ``actual`` matches ``expected``."""
+    actual_arr = as_array(actual, what)
+    expected_arr = np.asarray(expected, dtype=float)
+    if actual_arr.shape != expected_arr.shape:
+        raise CheckFailed(
+            f"{what}: expected shape {expected_arr.shape}, got shape {actual_arr.shape}"
+        )
+    if not np.all(np.isfinite(actual_arr)) and np.all(np.isfinite(expected_arr)):
+        raise CheckFailed(f"{what}: got non-finite values {short(actual_arr)}")
+    if not np.allclose(actual_arr, expected_arr, rtol=rtol, atol=atol):
+        err = np.max(np.abs(actual_arr - expected_arr)) if actual_arr.size else math.nan
+        raise CheckFailed(
+            f"{what}: expected {short(expected_arr)}, got {short(actual_arr)} "
+            f"(largest difference {err:.3g})"
+        )
+
+
+def compare_with_reference(
+    student: Callable,
+    reference: Callable,
+    make_inputs: Callable[[np.random.Generator], tuple],
+    *,
+    trials: int = 20,
+    rng: np.random.Generator | None = None,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    describe: Callable[[tuple], str] | None = None,
+):
+    """Compare ``student(*inputs)`` with ``reference(*inputs)`` on fresh random inputs.
+
+    Args:
+        make_inputs: ``make_inputs(rng) -> tuple`` of positional arguments for one trial.
+        trials: number of random input tuples.
+        rng: input generator (default: fresh entropy, so answers cannot be memorized).
+        describe: ``describe(inputs) -> str`` for failure messages (default: a short repr).
+
+    Inputs are copied before each call so that a function that modifies its arguments in place
+    is caught (its output is compared with the reference on the original inputs).
+    """
+    rng = rng or fresh_rng()
+    for trial in range(trials):
+        inputs = make_inputs(rng)
+        expected = reference(*_copy(inputs))
+        given = _copy(inputs)
+        actual = student(*given)
+        label = describe(inputs) if describe else ", ".join(short(x, 60) for x in inputs)
+        assert_close(actual, expected, what=f"trial {trial + 1} with inputs ({label})", rtol=rtol, atol=atol)
+        for before, after in zip(inputs, given):
+            if isinstance(before, np.ndarray) and not np.array_equal(before, after, equal_nan=True):
+                raise CheckFailed(f"your function modified its input array in place ({short(before, 60)})")
+
+
+def _copy(inputs: tuple) -> tuple:
+    return tuple(x.copy() if isinstance(x, np.ndarray) else x for x in inputs)

@@ -1,0 +1,1 @@
+"""course_lib.oc (see DESIGN.md)."""

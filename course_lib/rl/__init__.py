@@ -1,0 +1,1 @@
+"""course_lib.rl (see DESIGN.md)."""

@@ -1,0 +1,1 @@
+"""course_lib.smoothing (see DESIGN.md)."""
