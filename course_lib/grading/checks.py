@@ -298,10 +298,14 @@ def compare_with_reference(
         given = _copy(inputs)
         actual = student(*given)
         label = describe(inputs) if describe else ", ".join(short(x, 60) for x in inputs)
-        assert_close(actual, expected, what=f"trial {trial + 1} with inputs ({label})", rtol=rtol, atol=atol)
+        assert_close(
+            actual, expected, what=f"trial {trial + 1} with inputs ({label})", rtol=rtol, atol=atol
+        )
         for before, after in zip(inputs, given):
             if isinstance(before, np.ndarray) and not np.array_equal(before, after, equal_nan=True):
-                raise CheckFailed(f"your function modified its input array in place ({short(before, 60)})")
+                raise CheckFailed(
+                    f"your function modified its input array in place ({short(before, 60)})"
+                )
 
 
 def _copy(inputs: tuple) -> tuple:
