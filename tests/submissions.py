@@ -92,7 +92,7 @@ def make_submissions(lab: str, dest: Path) -> dict[str, str]:
     return {
         "solution": "ok",
         "nested": "ok",
-        "untouched": "ok",
+        "untouched": "cell errors",
         "infinite_loop": "timeout",
         "kernel_kill": "kernel died",
         "import_error": "cell errors",

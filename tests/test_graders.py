@@ -1,0 +1,94 @@
+"""Gate d: every graded function's checks accept the reference, reject its mutants, give 0 to stubs.
+
+Graders are discovered from ``course_lib/grading/lab*.py``; mutants from ``tests/mutants/`` (one
+module per lab, same name). A lab without mutants, or a grader with fewer than two, fails.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+
+import pytest
+
+import course_lib.grading as grading
+from course_lib.grading.checks import Grader
+
+MIN_MUTANTS = 2
+
+
+def lab_modules() -> list[str]:
+    return sorted(
+        m.name for m in pkgutil.iter_modules(grading.__path__) if m.name.startswith("lab")
+    )
+
+
+def graders_of(module_name: str) -> dict[str, Grader]:
+    module = importlib.import_module(f"course_lib.grading.{module_name}")
+    return {name: g for name, g in vars(module).items() if isinstance(g, Grader)}
+
+
+def mutants_of(module_name: str) -> dict:
+    try:
+        module = importlib.import_module(f"tests.mutants.{module_name}")
+    except ModuleNotFoundError:
+        pytest.fail(f"tests/mutants/{module_name}.py is missing: every lab needs mutants")
+    return module.MUTANTS
+
+
+CASES = [(m, name) for m in lab_modules() for name in graders_of(m)]
+
+
+def test_there_are_graded_labs():
+    assert len(lab_modules()) >= 1 and CASES
+
+
+@pytest.mark.parametrize(("module", "name"), CASES)
+def test_reference_earns_full_marks(module, name):
+    grader = graders_of(module)[name]
+    assert grader.reference is not None, f"{module}.{name} has no reference implementation"
+    results = grader.evaluate(grader.reference, "all")
+    failed = [f"{r.name}: {r.message}" for r in results if not r.passed]
+    assert not failed, f"{module}.{name} rejects its own reference: {failed}"
+    assert grader.select("public") and grader.select("hidden"), (
+        f"{module}.{name} needs both public and hidden checks"
+    )
+
+
+@pytest.mark.parametrize(("module", "name"), CASES)
+def test_stub_earns_zero(module, name):
+    grader = graders_of(module)[name]
+
+    def stub(*args, **kwargs):
+        raise NotImplementedError()
+
+    results = grader.evaluate(stub, "all")
+    assert sum(r.points for r in results) == 0
+    assert all("not implemented" in r.message for r in results)
+
+
+@pytest.mark.parametrize(("module", "name"), CASES)
+def test_mutants_are_rejected(module, name):
+    grader = graders_of(module)[name]
+    mutants = mutants_of(module).get(name, [])
+    assert len(mutants) >= MIN_MUTANTS, (
+        f"{module}.{name}: {len(mutants)} mutants in tests/mutants/{module}.py, "
+        f"need at least {MIN_MUTANTS}"
+    )
+    full = grader.max_points("all")
+    accepted = []
+    for mutant in mutants:
+        earned = sum(r.points for r in grader.evaluate(mutant, "all"))
+        if earned >= full:
+            accepted.append(f"{mutant.__name__} ({(mutant.__doc__ or '').strip()})")
+    assert not accepted, f"{module}.{name} gives full marks to wrong answers: {accepted}"
+
+
+def test_every_mutant_module_matches_a_lab():
+    import tests.mutants as mutants_pkg
+
+    names = {m.name for m in pkgutil.iter_modules(mutants_pkg.__path__)}
+    assert names <= set(lab_modules()), f"mutants for unknown labs: {names - set(lab_modules())}"
+    for module in names:
+        unknown = set(mutants_of(module)) - set(graders_of(module))
+        assert not unknown, f"tests/mutants/{module}.py names unknown graders: {unknown}"

@@ -1,0 +1,124 @@
+"""The check framework: points, time limits, messages, and nothing on stderr."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from course_lib.grading.checks import (
+    CheckFailed,
+    Grader,
+    assert_close,
+    compare_with_reference,
+    format_report,
+)
+
+
+def make_grader() -> Grader:
+    grader = Grader("square", reference=lambda x: x * x)
+
+    @grader.check(points=2)
+    def of_three(student):
+        assert_close(student(3.0), 9.0, what="square of 3")
+
+    @grader.check(points=1, hidden=True, time_limit=0.5)
+    def on_random_inputs(student):
+        compare_with_reference(student, grader.reference, lambda rng: (rng.normal(size=4),))
+
+    return grader
+
+
+def test_points_are_the_sum_of_passed_checks(capsys):
+    grader = make_grader()
+    assert grader(lambda x: x * x) == 2.0
+    assert grader(lambda x: x * x, part="hidden") == 1.0
+    assert grader(lambda x: x * x, part="all") == 3.0
+    assert grader(lambda x: x + 6, part="all") == 2.0  # right at 3 only
+    out = capsys.readouterr()
+    assert "square: 2 / 3 points" in out.out and "[FAIL] on random inputs" in out.out
+    assert out.err == ""
+
+
+def test_max_points_by_part():
+    grader = make_grader()
+    assert (grader.max_points("public"), grader.max_points("hidden"), grader.max_points()) == (
+        2.0,
+        1.0,
+        3.0,
+    )
+    with pytest.raises(ValueError, match="part must be one of"):
+        grader.select("secret")
+
+
+def test_an_infinite_loop_is_interrupted_at_the_time_limit():
+    grader = make_grader()
+
+    def loops(x):
+        while True:
+            pass
+
+    results = grader.evaluate(loops, "hidden")
+    assert results[0].points == 0
+    assert "took longer than 0.5 s" in results[0].message
+    assert results[0].seconds < 2
+
+
+def test_student_exceptions_become_one_line_messages():
+    grader = make_grader()
+
+    def broken(x):
+        return undefined_name  # noqa: F821
+
+    (result,) = grader.evaluate(broken, "public")
+    assert result.points == 0
+    assert result.message.startswith("your code raised NameError")
+    assert "in broken" in result.message
+    (stub,) = grader.evaluate(lambda x: (_ for _ in ()).throw(NotImplementedError()), "public")
+    assert "not implemented" in stub.message
+
+
+def test_warnings_and_stderr_writes_never_reach_stderr(capsys):
+    import sys
+
+    grader = make_grader()
+
+    def noisy(x):
+        warnings.warn("careful", RuntimeWarning, stacklevel=1)
+        print("debug output", file=sys.stderr)
+        return x * x
+
+    assert grader(noisy, part="all") == 3.0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    assert "debug output" in captured.out
+
+
+def test_shape_and_value_mismatches_are_explained():
+    with pytest.raises(CheckFailed, match=r"expected shape \(3,\), got shape \(2,\)"):
+        assert_close(np.zeros(2), np.zeros(3), what="x")
+    with pytest.raises(CheckFailed, match="largest difference 0.5"):
+        assert_close([1.0, 2.5], [1.0, 2.0], what="x")
+    with pytest.raises(CheckFailed, match="expected numbers"):
+        assert_close("abc", 1.0, what="x")
+
+
+def test_in_place_modification_of_inputs_is_caught():
+    def doubles_in_place(x):
+        x *= 2
+        return x / 2
+
+    with pytest.raises(CheckFailed, match="modified its input array in place"):
+        compare_with_reference(doubles_in_place, lambda x: x, lambda rng: (rng.normal(size=3),))
+
+
+def test_a_non_function_is_rejected():
+    (result, *_) = make_grader().evaluate(42, "all")
+    assert result.points == 0 and "expected a function" in result.message
+
+
+def test_report_format():
+    results = make_grader().evaluate(lambda x: x * x, "all")
+    text = format_report("square", results, "all")
+    assert text.splitlines()[0] == "square: 3 / 3 points"

@@ -1,0 +1,205 @@
+"""Gates b, c, e, f and a (for solutions) of the grading pipeline, on every lab.
+
+b. ``labs/`` is exactly what ``course release`` makes from ``solutions/``, with no solution code or
+   hidden tests in it;
+c. each solution, submitted as a student would (the release with its answers filled in), earns
+   full marks; each untouched release earns 0 and is graded without error;
+e. no graded cell of a graded solution writes to stderr;
+a. the graded solution ran top to bottom without an error, within the lab's time budget;
+f. on lab 1, broken submissions (infinite loop, kernel kill, import error, edited or deleted test
+   cell, garbage, missing) each get their status, and the good ones beside them keep full marks.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+import shutil
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from course_lib.grading import pipeline
+from tests.submissions import answered_release, make_submissions
+
+ROOT = pipeline.course_root()
+LABS = pipeline.list_labs(ROOT)
+MARKERS = ("BEGIN SOLUTION", "END SOLUTION", "BEGIN HIDDEN TESTS", "END HIDDEN TESTS")
+
+
+def notebook_budget(path: Path) -> float:
+    return float(
+        nbformat.read(path, as_version=4).metadata.get("course", {}).get("time_budget_s", 300)
+    )
+
+
+@pytest.fixture(scope="session")
+def fresh_release(tmp_path_factory) -> Path:
+    dest = tmp_path_factory.mktemp("release")
+    pipeline.release(dest=dest, root=ROOT)
+    return dest
+
+
+def test_every_lab_is_released():
+    assert LABS, "no labs in solutions/"
+    released = sorted(p.name for p in (ROOT / "labs").iterdir() if p.is_dir())
+    assert released == LABS, f"labs/ has {released}, solutions/ has {LABS}: run 'course release'"
+
+
+def same_files(a: Path, b: Path) -> list[str]:
+    """Relative paths that differ between two folders (missing on one side or different)."""
+    files_a = {p.relative_to(a) for p in a.rglob("*") if p.is_file()}
+    files_b = {p.relative_to(b) for p in b.rglob("*") if p.is_file()}
+    diff = sorted(str(p) for p in files_a ^ files_b)
+    for rel in files_a & files_b:
+        if rel.suffix == ".ipynb":
+            if nbformat.read(a / rel, 4) != nbformat.read(b / rel, 4):
+                diff.append(str(rel))
+        elif (a / rel).read_bytes() != (b / rel).read_bytes():
+            diff.append(str(rel))
+    return diff
+
+
+@pytest.mark.parametrize("lab", LABS)
+def test_released_lab_matches_the_solution(lab, fresh_release):
+    drift = same_files(fresh_release / lab, ROOT / "labs" / lab)
+    assert not drift, f"labs/{lab} differs from 'course release {lab}' in {drift}"
+
+
+@pytest.mark.parametrize("lab", LABS)
+def test_release_holds_no_solution_or_hidden_tests(lab):
+    solution = nbformat.read(ROOT / "solutions" / lab / f"{lab}.ipynb", 4)
+    released = nbformat.read(ROOT / "labs" / lab / f"{lab}.ipynb", 4)
+    text = nbformat.writes(released)
+    for marker in MARKERS:
+        assert marker not in text, f"labs/{lab} contains '{marker}'"
+    hidden = re.compile(r"### BEGIN HIDDEN TESTS\n(.*?)### END HIDDEN TESTS", re.S)
+    for cell in solution.cells:
+        for block in hidden.findall(cell.source):
+            for line in filter(str.strip, block.splitlines()):
+                assert line not in text, f"labs/{lab} leaks the hidden test line {line!r}"
+    assert any(cell.metadata.get("nbgrader", {}).get("grade") for cell in released.cells)
+
+
+def test_drift_is_detected(tmp_path, fresh_release):
+    """The drift check itself fails on a released notebook edited by hand."""
+    lab = LABS[0]
+    copy = tmp_path / lab
+    shutil.copytree(ROOT / "labs" / lab, copy)
+    nb = nbformat.read(copy / f"{lab}.ipynb", 4)
+    nb.cells[0].source += "\nedited by hand"
+    nbformat.write(nb, copy / f"{lab}.ipynb")
+    assert same_files(fresh_release / lab, copy) == [f"{lab}.ipynb"]
+
+
+@pytest.mark.parametrize("lab", LABS)
+def test_test_cells_are_self_contained_and_worth_their_graders(lab):
+    """Each test cell imports its grader and is worth what its checks award (public + hidden)."""
+    import importlib
+
+    nb = nbformat.read(ROOT / "solutions" / lab / f"{lab}.ipynb", 4)
+    for cell in nb.cells:
+        meta = cell.metadata.get("nbgrader", {})
+        if not meta.get("grade"):
+            continue
+        gid = meta["grade_id"]
+        imported = re.search(r"from course_lib\.grading import (\w+) as (\w+)", cell.source)
+        assert imported, f"{lab}/{gid}: a test cell must import its grader module itself"
+        module = importlib.import_module(f"course_lib.grading.{imported.group(1)}")
+        names = set(re.findall(rf"{imported.group(2)}\.(grade_\w+)\(", cell.source))
+        assert names, f"{lab}/{gid} calls no grader"
+        worth = sum(getattr(module, n).max_points("all") for n in names)
+        assert worth == pytest.approx(meta["points"]), (
+            f"{lab}/{gid} is worth {meta['points']} points but its checks award {worth}"
+        )
+        assert 'part="hidden"' in cell.source, f"{lab}/{gid} has no hidden checks"
+
+
+def read_grades(path: Path) -> dict[str, dict]:
+    with open(path) as f:
+        return {row["student"]: row for row in csv.DictReader(f)}
+
+
+@pytest.fixture(scope="session")
+def graded_labs(tmp_path_factory) -> dict[str, tuple[dict, Path]]:
+    """Autograde, for every lab, the answered release and the untouched release."""
+    results = {}
+    for lab in LABS:
+        subs = tmp_path_factory.mktemp(f"subs-{lab}")
+        released = nbformat.read(ROOT / "labs" / lab / f"{lab}.ipynb", 4)
+        solution = nbformat.read(ROOT / "solutions" / lab / f"{lab}.ipynb", 4)
+        for student, nb in [
+            ("solution", answered_release(released, solution)),
+            ("untouched", released),
+        ]:
+            (subs / student).mkdir()
+            nbformat.write(nb, subs / student / f"{lab}.ipynb")
+        out = tmp_path_factory.mktemp(f"grades-{lab}")
+        grades = pipeline.autograde(lab, subs, out, jobs=2, root=ROOT)
+        results[lab] = ({g.student: g for g in grades}, out)
+    return results
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lab", LABS)
+def test_solution_earns_full_marks_and_release_zero(lab, graded_labs):
+    grades, out = graded_labs[lab]
+    solution, untouched = grades["solution"], grades["untouched"]
+    assert solution.status == "ok", solution.notes
+    assert solution.total == solution.max_points > 0, solution.points
+    assert untouched.total == 0, untouched.points
+    assert untouched.status in ("ok", "cell errors"), untouched.notes
+    assert all("NotImplementedError" in n for n in untouched.notes), untouched.notes
+    rows = read_grades(out / "grades.csv")
+    assert float(rows["solution"]["total"]) == solution.max_points
+    assert (out / "feedback" / "solution.html").stat().st_size > 1000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lab", LABS)
+def test_solution_runs_cleanly_within_budget_and_never_writes_stderr(lab, graded_labs):
+    grades, _ = graded_labs[lab]
+    solution = grades["solution"]
+    assert not any("stderr" in n for n in solution.notes), solution.notes
+    assert not solution.notes, f"the solution of {lab} raised or timed out: {solution.notes}"
+    budget = notebook_budget(ROOT / "solutions" / lab / f"{lab}.ipynb")
+    assert solution.seconds < budget + 30, f"{lab} took {solution.seconds:.0f} s, budget {budget}"
+
+
+def test_stderr_in_a_graded_cell_is_reported(tmp_path):
+    """Gate e's detector flags a graded cell that wrote to stderr."""
+    nb = nbformat.v4.new_notebook()
+    cell = nbformat.v4.new_code_cell("1")
+    cell.metadata = {"nbgrader": {"grade": True, "grade_id": "t", "points": 1}}
+    cell.outputs = [nbformat.v4.new_output("stream", name="stderr", text="warning")]
+    nb.cells = [cell]
+    nbformat.write(nb, tmp_path / "x.ipynb")
+    spec = pipeline.LabSpec("x", {"t": 1.0}, {})
+    timeouts, notes = pipeline.inspect_autograded(tmp_path / "x.ipynb", spec)
+    assert notes == ["t: wrote to stderr (scored 0)"] and not timeouts
+
+
+@pytest.mark.slow
+def test_broken_submissions_get_a_status_and_good_ones_keep_full_marks(tmp_path):
+    lab = "lab01_returns"
+    expected = make_submissions(lab, tmp_path / "subs")
+    grades = pipeline.autograde(
+        lab, tmp_path / "subs", tmp_path / "out", jobs=2, timeout=20, root=ROOT
+    )
+    by_student = {g.student: g for g in grades}
+    assert set(by_student) == set(expected)
+    statuses = {s: by_student[s].status for s in expected}
+    assert statuses == expected
+    full = by_student["solution"].max_points
+    for good in ("solution", "nested", "edited_test"):
+        assert by_student[good].total == full, (good, by_student[good].points)
+    for zero in ("untouched", "kernel_kill", "garbage", "missing"):
+        assert by_student[zero].total == 0, (zero, by_student[zero].points)
+    # the broken first function costs its own points, and no others
+    for partial in ("infinite_loop", "import_error", "deleted_test"):
+        assert 0 < by_student[partial].total < full, (partial, by_student[partial].points)
+    rows = read_grades(tmp_path / "out" / "grades.csv")
+    assert set(rows) == set(expected)
+    assert rows["garbage"]["status"] == "invalid notebook"
+    assert all((tmp_path / "out" / "feedback" / f"{s}.html").is_file() for s in expected)
