@@ -75,13 +75,29 @@ def test_mutants_are_rejected(module, name):
         f"{module}.{name}: {len(mutants)} mutants in tests/mutants/{module}.py, "
         f"need at least {MIN_MUTANTS}"
     )
+    accepted = accepted_mutants(grader, mutants)
+    assert not accepted, f"{module}.{name} gives full marks to wrong answers: {accepted}"
+
+
+def accepted_mutants(grader: Grader, mutants) -> list[str]:
+    """The mutants that earn full marks (described by name and docstring)."""
     full = grader.max_points("all")
     accepted = []
     for mutant in mutants:
         earned = sum(r.points for r in grader.evaluate(mutant, "all"))
         if earned >= full:
             accepted.append(f"{mutant.__name__} ({(mutant.__doc__ or '').strip()})")
-    assert not accepted, f"{module}.{name} gives full marks to wrong answers: {accepted}"
+    return accepted
+
+
+def test_a_correct_mutant_is_caught():
+    """Gate d itself fails when a 'mutant' is in fact right."""
+    from course_lib.grading import lab01_returns
+
+    grader = lab01_returns.grade_discounted_return
+    wrong = mutants_of("lab01_returns")["grade_discounted_return"][0]
+    assert accepted_mutants(grader, [wrong]) == []
+    assert len(accepted_mutants(grader, [grader.reference])) == 1
 
 
 def test_every_mutant_module_matches_a_lab():
