@@ -5,6 +5,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
+SOURCES := $(wildcard course_lib tests benchmarks lectures solutions labs)
+
 export MPLBACKEND := Agg
 export PYTHONHASHSEED := 0
 
@@ -13,7 +15,6 @@ export PYTHONHASHSEED := 0
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "error: $(PYTHON) not found; install Python 3.11 or run 'make PYTHON=/path/to/python3.11 ...'"; exit 1; }
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
@@ -21,15 +22,16 @@ demo: $(STAMP)
 	$(BIN)/course demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check course_lib tests benchmarks lectures solutions labs
-	$(BIN)/ruff format --check course_lib tests benchmarks lectures solutions labs
+	$(BIN)/ruff check $(SOURCES)
+	$(BIN)/ruff format --check $(SOURCES)
 
+# Two workers; tests sharing an autograding session stay on one worker (xdist_group).
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadgroup --durations=15
 
 format: $(STAMP)
-	$(BIN)/ruff format course_lib tests benchmarks lectures solutions labs
-	$(BIN)/ruff check --fix course_lib tests benchmarks lectures solutions labs
+	$(BIN)/ruff format $(SOURCES)
+	$(BIN)/ruff check --fix $(SOURCES)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache course_output

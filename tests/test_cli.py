@@ -78,3 +78,15 @@ def test_validate_of_the_release_scores_zero():
     result = course("validate", str(lab))
     assert result.returncode == 0, result.stderr
     assert "0 / 12" in result.stdout
+
+
+def test_lab_starts_jupyterlab_in_the_course_folder(monkeypatch):
+    from course_lib.grading.pipeline import course_root
+
+    calls = []
+    monkeypatch.setattr("os.execv", lambda exe, args: calls.append(args))
+    assert main(["lab", "--no-browser", "--port", "8899"]) == 0
+    (args,) = calls
+    assert args[1:3] == ["-m", "jupyterlab"]
+    assert f"--notebook-dir={course_root()}" in args
+    assert "--no-browser" in args and "--port=8899" in args

@@ -142,6 +142,7 @@ def graded_labs(tmp_path_factory) -> dict[str, tuple[dict, Path]]:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("autograde")
 @pytest.mark.parametrize("lab", LABS)
 def test_solution_earns_full_marks_and_release_zero(lab, graded_labs):
     grades, out = graded_labs[lab]
@@ -157,6 +158,7 @@ def test_solution_earns_full_marks_and_release_zero(lab, graded_labs):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("autograde")
 @pytest.mark.parametrize("lab", LABS)
 def test_solution_runs_cleanly_within_budget_and_never_writes_stderr(lab, graded_labs):
     grades, _ = graded_labs[lab]

@@ -16,7 +16,7 @@ import numpy as np
 
 from course_lib.grading.checks import CheckFailed, Grader, assert_close, compare_with_reference
 
-ENV_ID = "CartPole-v1"
+ENV_ID = "course/CartPole-v1"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -197,7 +197,7 @@ def episode_of_the_slide_policy(student):
         episode = student(env, policy, 3)
     with gym.make(ENV_ID) as env:
         expected = reference_rollout(env, policy, 3)
-    _check_episode(episode, expected, "CartPole-v1, slide policy, seed 3")
+    _check_episode(episode, expected, "cart-pole, slide policy, seed 3")
 
 
 @grade_rollout.check(points=1)
@@ -209,7 +209,7 @@ def stops_at_truncation(student):
         episode = student(env, policy, 0)
     with gym.make(ENV_ID, max_episode_steps=25) as env:
         expected = reference_rollout(env, policy, 0)
-    _check_episode(episode, expected, "CartPole-v1 truncated at 25 steps, seed 0")
+    _check_episode(episode, expected, "cart-pole truncated at 25 steps, seed 0")
 
 
 @grade_rollout.check(points=1, hidden=True)
@@ -226,7 +226,7 @@ def random_seeds_and_policies(student):
             episode = student(env, policy, seed)
         with gym.make(ENV_ID) as env:
             expected = reference_rollout(env, policy, seed)
-        _check_episode(episode, expected, f"CartPole-v1, random linear policy, seed {seed}")
+        _check_episode(episode, expected, f"cart-pole, random linear policy, seed {seed}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -234,7 +234,7 @@ def random_seeds_and_policies(student):
 
 
 def average_return(policy, seeds) -> float:
-    """Mean undiscounted return of ``policy`` on CartPole-v1 over one episode per seed."""
+    """Mean undiscounted return of ``policy`` on course/CartPole-v1 over one episode per seed."""
     with gym.make(ENV_ID) as env:
         return float(np.mean([reference_rollout(env, policy, s)["rewards"].sum() for s in seeds]))
 
