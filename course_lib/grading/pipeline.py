@@ -497,6 +497,8 @@ class CellScore:
     points: float
     max_points: float
     message: str = ""
+    checks: list[str] = field(default_factory=list)  # the check lines the cell printed
+    hidden_later: bool = False  # the cell's hidden checks were stripped (a released notebook)
 
 
 def validate(notebook: Path, timeout: int = 600) -> list[CellScore]:
@@ -521,6 +523,7 @@ def validate(notebook: Path, timeout: int = 600) -> list[CellScore]:
         kernel_name="python3",
         allow_errors=True,
         interrupt_on_timeout=True,
+        extra_arguments=["--log-level=ERROR"],
         resources={"metadata": {"path": str(notebook.parent.resolve())}},
     )
     message = ""
@@ -547,17 +550,33 @@ def validate(notebook: Path, timeout: int = 600) -> list[CellScore]:
             message = f"{type(error).__name__}: {error}"
         if not cell.get("outputs") and message:
             points = 0.0
-        scores.append(CellScore(gid, float(points or 0.0), float(max_points), message))
+        printed = "".join(
+            o.get("text", "") for o in cell.get("outputs", []) if o.get("name") == "stdout"
+        )
+        checks = [line.strip() for line in printed.splitlines() if line.strip().startswith("[")]
+        errors = [
+            f"{o.ename}: {o.evalue}" for o in cell.get("outputs", []) if o.output_type == "error"
+        ]
+        scores.append(
+            CellScore(
+                gid, float(points or 0.0), float(max_points), message or "; ".join(errors), checks
+            )
+        )
     return scores
 
 
 def format_scores(scores: list[CellScore]) -> str:
     """The table ``course validate`` prints."""
     width = max(len(s.grade_id) for s in scores)
-    lines = [f"{s.grade_id:<{width}}  {s.points:g} / {s.max_points:g}" for s in scores]
+    lines = []
+    for s in scores:
+        lines.append(f"{s.grade_id:<{width}}  {s.points:g} / {s.max_points:g}")
+        lines.extend(f"    {check}" for check in s.checks)
+        if s.message and not s.checks:
+            lines.append(f"    error: {s.message[:200]}")
     total = sum(s.points for s in scores)
     maximum = sum(s.max_points for s in scores)
     lines.append(f"{'total':<{width}}  {total:g} / {maximum:g}")
-    problems = {s.message for s in scores if s.message}
-    lines.extend(f"note: {m}" for m in problems)
+    if any(s.hidden_later for s in scores):
+        lines.append("(hidden checks, worth the remaining points, run only when the lab is graded)")
     return "\n".join(lines)
