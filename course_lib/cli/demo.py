@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import course_lib  # noqa: F401  (registers the environments)
+from course_lib.viz.animation import save_gif
 from course_lib.viz.progress import progress
 
 UPKIE_GAIN = 10.0  # the slide's controller: commanded ground velocity (m/s) per radian of pitch
@@ -55,17 +56,6 @@ def run_episode(env: gym.Env, policy, seed: int, frame_every: int = 0) -> dict:
         "frames": frames,
         "terminated": bool(terminated),
     }
-
-
-def save_gif(frames: list[np.ndarray], path: Path, fps: float) -> Path:
-    """Write RGB frames (H, W, 3) uint8 as an animated GIF at ``fps`` frames per second."""
-    from PIL import Image
-
-    if not frames:
-        raise ValueError(f"no frames to write to {path}")
-    images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=1000 / fps, loop=0)
-    return path
 
 
 def plot_balancing(episodes: dict[str, tuple[dict, float, int]], path: Path) -> Path:

@@ -30,5 +30,11 @@ def progress(iterable=None, *, total=None, desc=None, disable=None, **kwargs):
     if disable is None:
         disable = not progress_enabled()
     return tqdm(
-        iterable, total=total, desc=desc, disable=disable, file=sys.stdout, dynamic_ncols=True, **kwargs
+        iterable,
+        total=total,
+        desc=desc,
+        disable=disable,
+        file=sys.stdout,
+        dynamic_ncols=True,
+        **kwargs,
     )

@@ -1,0 +1,276 @@
+"""One batched model, two Gymnasium faces: a single ``gym.Env`` and a batched ``VectorEnv``.
+
+A :class:`BatchedModel` holds the physics of one system as functions of a batch of states
+``(n, state_dim)`` and actions ``(n, ...)``. :class:`ModelEnv` is the single environment (a batch of
+one, stepped by the same function) and :class:`ModelVectorEnv` the batched one, with Gymnasium 1.x
+``NEXT_STEP`` autoreset (as Gymnasium's own ``CartPoleVectorEnv``): the step after an episode ends
+returns the first observation of the next episode, with reward 0 and both flags False.
+
+Both accept ``reset(options={"state": s})`` with ``s`` of shape ``(state_dim,)`` (every env) or
+``(num_envs, state_dim)``, in the model's documented state layout.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+
+class BatchedModel:
+    """Physics of one system over a batch of states (subclass and fill in).
+
+    Attributes:
+        state_dim: length of a state vector.
+        observation_space: single observation space (float32 Box).
+        action_space: single action space.
+        dt: control period in seconds.
+        max_episode_steps: truncation length used at registration.
+    """
+
+    state_dim: int
+    observation_space: spaces.Space
+    action_space: spaces.Space
+    dt: float
+    max_episode_steps: int
+    name: str = "model"
+
+    def sample_initial(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """Initial states, shape ``(n, state_dim)`` float64."""
+        raise NotImplementedError
+
+    def step(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """Next states ``(n, state_dim)`` from states ``(n, state_dim)`` and checked actions."""
+        raise NotImplementedError
+
+    def terminated(self, state: np.ndarray) -> np.ndarray:
+        """Termination flags ``(n,)`` bool."""
+        raise NotImplementedError
+
+    def reward(self, state, action, next_state, terminated) -> np.ndarray:
+        """Rewards ``(n,)`` float."""
+        raise NotImplementedError
+
+    # Single-env versions: one state ``(state_dim,)`` and one checked action. The defaults run the
+    # batched functions on a batch of one; models may override them with a scalar path through
+    # the same dynamics function (much faster for one env).
+    def step_one(self, state: np.ndarray, action) -> np.ndarray:
+        """Next state ``(state_dim,)``."""
+        return self.step(state[None], np.asarray(action)[None])[0]
+
+    def terminated_one(self, state: np.ndarray) -> bool:
+        """Termination flag of one state."""
+        return bool(self.terminated(state[None])[0])
+
+    def reward_one(self, state, action, next_state, terminated) -> float:
+        """Reward of one transition."""
+        r = self.reward(state[None], np.asarray(action)[None], next_state[None], None)
+        return float(r[0])
+
+    def observe(self, state: np.ndarray) -> np.ndarray:
+        """Observations ``(n, obs_dim)`` or ``(obs_dim,)`` float32 (default: the state itself)."""
+        return state.astype(np.float32)
+
+    def render_state(self, state: np.ndarray) -> np.ndarray:
+        """An RGB frame ``(H, W, 3)`` uint8 of one state ``(state_dim,)``."""
+        raise NotImplementedError
+
+    # ----- input checking -------------------------------------------------------------------
+    def check_action(self, action: Any, n: int | None, where: str) -> np.ndarray:
+        """Return ``action`` as an array of shape ``(n, *action_shape)``, or raise ValueError.
+
+        Args:
+            action: the action given by the user (one action if ``n is None``, else a batch).
+            n: batch size, or None for a single env.
+            where: name of the env, for the error message.
+        """
+        space = self.action_space
+        batched = n is not None
+        if not batched and isinstance(action, int | np.integer) and not isinstance(action, bool):
+            if isinstance(space, spaces.Discrete):  # fast path for the common single action
+                if not space.start <= action < space.start + space.n:
+                    raise ValueError(f"{where}: action out of the action space {space}: {action!r}")
+                return int(action)
+        if isinstance(space, spaces.Discrete):
+            expected = (n,) if batched else ()
+            a = np.asarray(action)
+            if a.shape != expected:
+                raise ValueError(_shape_msg(where, a.shape, expected, batched))
+            if not (np.issubdtype(a.dtype, np.integer) or a.dtype == np.bool_):
+                if np.issubdtype(a.dtype, np.floating) and np.isnan(a).any():
+                    raise ValueError(f"{where}: action contains NaN: {action!r}")
+                raise ValueError(
+                    f"{where}: action must be an integer in {{0, ..., {space.n - 1}}}, got dtype "
+                    f"{a.dtype} ({action!r})"
+                )
+            if a.size and (a.min() < space.start or a.max() >= space.start + space.n):
+                raise ValueError(f"{where}: action out of the action space {space}: {action!r}")
+            if a.dtype == np.bool_:
+                a = a.astype(np.int64)
+            return a if batched else int(a)
+        expected = (n, *space.shape) if batched else space.shape
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != expected:
+            raise ValueError(_shape_msg(where, a.shape, expected, batched))
+        if np.isnan(a).any():
+            raise ValueError(f"{where}: action contains NaN: {action!r}")
+        if ((a < space.low) | (a > space.high)).any():
+            raise ValueError(
+                f"{where}: action out of the action space [{space.low}, {space.high}]: {action!r}"
+            )
+        return a
+
+    def check_state(self, state: Any, n: int, where: str) -> np.ndarray:
+        """Return a user-given state as ``(n, state_dim)`` float64, or raise ValueError."""
+        s = np.asarray(state, dtype=np.float64)
+        if s.shape == (self.state_dim,):
+            s = np.broadcast_to(s, (n, self.state_dim))
+        if s.shape != (n, self.state_dim):
+            raise ValueError(
+                f"{where}: options['state'] must have shape ({self.state_dim},) or "
+                f"({n}, {self.state_dim}), got {s.shape}"
+            )
+        if not np.isfinite(s).all():
+            raise ValueError(f"{where}: options['state'] must be finite, got {state!r}")
+        return np.array(s, dtype=np.float64)
+
+
+def _shape_msg(where, got, expected, batched) -> str:
+    kind = "batched action" if batched else "action"
+    hint = " (wrong batch size?)" if batched and len(got) >= 1 and got[1:] == expected[1:] else ""
+    return f"{where}: {kind} must have shape {expected}, got {got}{hint}"
+
+
+class ModelEnv(gym.Env):
+    """A single Gymnasium env stepping a batch of one state of a :class:`BatchedModel`.
+
+    Truncation is left to the ``TimeLimit`` wrapper that ``gym.make`` adds (as Gymnasium does).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, model: BatchedModel, render_mode: str | None = None):
+        self.model = model
+        self.observation_space = model.observation_space
+        self.action_space = model.action_space
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / model.dt))}
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"{type(self).__name__}: unsupported render_mode {render_mode!r}")
+        self.render_mode = render_mode
+        self._state: np.ndarray | None = None  # (state_dim,)
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current state ``(state_dim,)`` float64 (a copy)."""
+        if self._state is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset() first")
+        return self._state.copy()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "state" in options:
+            state = self.model.check_state(options["state"], 1, type(self).__name__)
+        else:
+            state = self.model.sample_initial(self.np_random, 1)
+        self._state = np.array(state[0], dtype=np.float64)
+        return self.model.observe(self._state), {}
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset() before step()")
+        model = self.model
+        a = model.check_action(action, None, type(self).__name__)
+        nxt = model.step_one(self._state, a)
+        terminated = model.terminated_one(nxt)
+        reward = model.reward_one(self._state, a, nxt, terminated)
+        self._state = nxt
+        return model.observe(nxt), reward, terminated, False, {}
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self.model.render_state(self.state)
+
+
+class ModelVectorEnv(VectorEnv):
+    """A batched Gymnasium ``VectorEnv`` of a :class:`BatchedModel` (no loop over envs)."""
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 50,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        model: BatchedModel,
+        num_envs: int = 1,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+    ):
+        if int(num_envs) < 1:
+            raise ValueError(f"{type(self).__name__}: num_envs must be >= 1, got {num_envs}")
+        self.model = model
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = (
+            model.max_episode_steps if max_episode_steps is None else int(max_episode_steps)
+        )
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / model.dt))}
+        self.single_observation_space = model.observation_space
+        self.single_action_space = model.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._state: np.ndarray | None = None  # (num_envs, state_dim)
+        self.steps = np.zeros(self.num_envs, dtype=np.int32)
+        self.prev_done = np.zeros(self.num_envs, dtype=np.bool_)
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current states ``(num_envs, state_dim)`` float64 (a copy)."""
+        if self._state is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset() first")
+        return self._state.copy()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "state" in options:
+            self._state = self.model.check_state(
+                options["state"], self.num_envs, type(self).__name__
+            )
+        else:
+            self._state = self.model.sample_initial(self.np_random, self.num_envs)
+        self.steps = np.zeros(self.num_envs, dtype=np.int32)
+        self.prev_done = np.zeros(self.num_envs, dtype=np.bool_)
+        return self.model.observe(self._state), {}
+
+    def step(self, action):
+        if self._state is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset() before step()")
+        a = self.model.check_action(action, self.num_envs, type(self).__name__)
+        nxt = self.model.step(self._state, a)
+        terminated = self.model.terminated(nxt)
+        reward = np.asarray(self.model.reward(self._state, a, nxt, terminated), dtype=np.float32)
+        self.steps += 1
+        truncated = self.steps >= self.max_episode_steps
+        done = self.prev_done
+        if done.any():  # NEXT_STEP autoreset of the envs that ended at the previous step
+            nxt[done] = self.model.sample_initial(self.np_random, int(done.sum()))
+            self.steps[done] = 0
+            reward[done] = 0.0
+            terminated[done] = False
+            truncated[done] = False
+        self.prev_done = terminated | truncated
+        self._state = nxt
+        return self.model.observe(nxt), reward, terminated, truncated, {}
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._state is None:
+            return None
+        return [self.model.render_state(s) for s in self._state]

@@ -1,0 +1,154 @@
+"""``course/UpkiePyBullet-v0``: the PyBullet Upkie behind the Upkie-like observation, action, reward.
+
+An adapter over upkie's ``Upkie-PyBullet-Pendulum`` (``gui=False``, ``regulate_frequency=False``,
+200 Hz): observation ``[pitch, ground_position, pitch_rate, ground_velocity]`` (rad, m, rad/s, m/s),
+action ``[commanded ground velocity]`` in ``[-3, 3]`` m/s, reward ``exp(-(p_tip / 0.05)^2)`` with
+``p_tip = p + 0.58 sin(pitch)`` (as ``course/UpkieLike-v0``), termination at ``|pitch| > 1`` rad
+(upkie's fall detection), truncation at 2000 steps by ``gym.make``'s TimeLimit.
+
+Initial state: ``reset(options={"state": [pitch, p, pitch_rate, v]})`` places the robot with its
+wheels on the ground at that pitch, with that pitch rate and base velocity ``v``; the ground
+position ``p`` cannot be chosen (upkie's wheel odometry restarts at 0 on reset) and must be 0.
+Without options, pitch and pitch rate are uniform in ``[-0.05, 0.05]`` like ``UpkieLike-v0``.
+
+Domain randomization: ``inertia_variation=0.2`` scales every link mass and inertia by a factor
+uniform in ``[0.8, 1.2]``, resampled at each reset from the env's seeded generator.
+
+upkie's PyBullet backend talks to PyBullet's default client (id 0), so only one such env may be
+open at a time in a process, and it must be created while no other PyBullet client is open
+(close CubeLift first). ``close()`` disconnects it.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from course_lib.envs._quiet import import_pybullet, import_upkie_envs
+from course_lib.envs.batched import BatchedModel
+from course_lib.envs.upkie_like import FREQUENCY, MAX_GROUND_VELOCITY, tip_reward
+
+# Wheel axle below the base frame (URDF, neutral configuration) and tire radius, in m.
+_AXLE_BELOW_BASE = 0.507
+_TIRE_RADIUS = 0.05
+
+
+class UpkiePyBulletEnv(gym.Env):
+    """Upkie in PyBullet, headless and unregulated (see the module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        inertia_variation: float = 0.0,
+        init_pitch: float = 0.05,
+        init_pitch_rate: float = 0.05,
+    ):
+        pybullet, _ = import_pybullet()
+        if pybullet.isConnected(0):
+            raise RuntimeError(
+                "UpkiePyBulletEnv: PyBullet client 0 is already in use (another PyBullet env is "
+                "open); upkie's backend needs it: close the other env first"
+            )
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"UpkiePyBulletEnv: unsupported render_mode {render_mode!r}")
+        import_upkie_envs()
+        # UpkiePendulum(UpkieGyropod(UpkieServos)): step the pendulum wrapper, set the initial
+        # state on the servos env (its ``init_state``) and randomize through its backend.
+        self._pendulum_env = gym.make(
+            "Upkie-PyBullet-Pendulum",
+            frequency=FREQUENCY,
+            gui=False,
+            regulate_frequency=False,
+            disable_env_checker=True,
+        )
+        self._servos_env = self._pendulum_env.unwrapped
+        self.render_mode = render_mode
+        self.inertia_variation = float(inertia_variation)
+        self.init_pitch = init_pitch
+        self.init_pitch_rate = init_pitch_rate
+        self.observation_space = spaces.Box(
+            -np.array([np.pi, np.inf, np.inf, np.inf], dtype=np.float32),
+            np.array([np.pi, np.inf, np.inf, np.inf], dtype=np.float32),
+            dtype=np.float32,
+        )
+        self.action_space = spaces.Box(
+            -MAX_GROUND_VELOCITY, MAX_GROUND_VELOCITY, shape=(1,), dtype=np.float32
+        )
+        self._checker = _ActionChecker(self.action_space)
+        self._closed = False
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        from scipy.spatial.transform import Rotation
+        from upkie.utils.robot_state import RobotState
+
+        options = options or {}
+        if "state" in options:
+            s = self._checker.check_state(options["state"], 1, "UpkiePyBulletEnv")[0]
+            if s[1] != 0.0:
+                raise ValueError(
+                    "UpkiePyBulletEnv: options['state'][1] (ground position) must be 0: upkie's "
+                    f"odometry restarts at 0 on reset, got {s[1]}"
+                )
+        else:
+            s = np.zeros(4)
+            s[0] = self.np_random.uniform(-self.init_pitch, self.init_pitch)
+            s[2] = self.np_random.uniform(-self.init_pitch_rate, self.init_pitch_rate)
+        pitch, _, pitch_rate, velocity = s
+        servos = self._servos_env
+        base = np.array(
+            [
+                _AXLE_BELOW_BASE * np.sin(pitch),
+                0.0,
+                _TIRE_RADIUS + _AXLE_BELOW_BASE * np.cos(pitch) + 0.002,
+            ]
+        )
+        servos.init_state = RobotState(
+            orientation_base_in_world=Rotation.from_euler("y", pitch),
+            position_base_in_world=base,
+            angular_velocity_base_in_base=np.array([0.0, pitch_rate, 0.0]),
+            linear_velocity_base_to_world_in_world=np.array([velocity, 0.0, 0.0]),
+        )
+        if self.inertia_variation > 0.0:
+            backend = servos.backend
+            backend._PyBulletBackend__rng = np.random.default_rng(  # seed upkie's generator
+                self.np_random.integers(2**63)
+            )
+            backend.randomize_inertias(self.inertia_variation)
+        inner_seed = int(self.np_random.integers(2**31))
+        obs, _ = self._pendulum_env.reset(seed=inner_seed)
+        return np.asarray(obs, dtype=np.float32), {}
+
+    def step(self, action):
+        a = self._checker.check_action(action, None, "UpkiePyBulletEnv")
+        obs, _, terminated, truncated, _ = self._pendulum_env.step(a.astype(np.float32))
+        obs = np.asarray(obs, dtype=np.float32)
+        reward = float(tip_reward(obs[None].astype(np.float64))[0])
+        return obs, reward, bool(terminated), False, {}
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from course_lib.viz.pybullet_camera import camera_image
+
+        pybullet, _ = import_pybullet()
+        robot = self._servos_env.backend.robot_id
+        pos, _ = pybullet.getBasePositionAndOrientation(robot, physicsClientId=0)
+        return camera_image(0, target=(pos[0], 0.0, 0.3), distance=1.4, yaw=0.0, pitch=-10.0)
+
+    def close(self):
+        if not self._closed:
+            self._pendulum_env.close()
+            self._closed = True
+
+
+class _ActionChecker(BatchedModel):
+    """Reuses :class:`BatchedModel`'s input checks for the Box action and the 4-D state."""
+
+    state_dim = 4
+
+    def __init__(self, action_space):
+        self.action_space = action_space

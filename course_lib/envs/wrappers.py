@@ -1,0 +1,415 @@
+"""The wrappers of the slides, for single envs and batched ``VectorEnv`` alike.
+
+Each wrapper is written once, on batches (first dimension = env); ``Wrapper(env, ...)`` returns a
+``gymnasium.Wrapper`` around a single env (seen as a batch of one) or a
+``gymnasium.vector.VectorWrapper`` around a batched env. With Gymnasium's NEXT_STEP autoreset, the
+step after an episode ends restarts that env, so the wrappers reset their per-env memory (filter
+state, history, integrated velocity, delay line, random parameters) for those envs at that step.
+
+- :class:`ActionNoise`, :class:`ObservationNoise`: additive Gaussian noise (seeded).
+- :class:`LowPassAction`: first-order low-pass filter on the action (time constant in s).
+- :class:`ObservationHistory`: the last ``k`` (observation, action) pairs, concatenated.
+- :class:`AccelerationAction`: the action is a ground acceleration, integrated into a bounded
+  velocity command (Upkie's PPO balancer: |a| <= 10 m/s^2, |v| <= 2 m/s).
+- :class:`RescaleAction`: the agent acts in ``[-1, 1]``.
+- :class:`ActionDelay`: the env receives the action of ``n`` steps ago.
+- :class:`DomainRandomization`: model parameters (masses, lengths, friction, actuator time
+  constant, ...) scaled by uniform random factors at each reset.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import Wrapper, spaces
+from gymnasium.vector import VectorEnv, VectorWrapper
+from gymnasium.vector.utils import batch_space
+
+
+class _Logic:
+    """Batched logic of a wrapper; ``Sub(env, *args)`` builds the right Gymnasium wrapper."""
+
+    def __new__(cls, env, *args, **kwargs):
+        logic = object.__new__(cls)
+        logic.__init__(*args, **kwargs)
+        if isinstance(env, VectorEnv):
+            return _VectorAdapter(env, logic)
+        return _SingleAdapter(env, logic)
+
+    def __init__(self, *args, **kwargs):  # overridden by each wrapper
+        pass
+
+    def bind(self, env, n: int, obs_space, act_space):
+        """Called once with the wrapped env, batch size and single spaces; returns new spaces."""
+        self.env, self.n = env, n
+        self.inner_obs_space, self.inner_act_space = obs_space, act_space
+        return obs_space, act_space
+
+    def seed(self, seed):
+        """Reseed the wrapper's generator (called on ``reset(seed=...)``)."""
+
+    def before_reset(self):
+        """Called by ``reset`` before the wrapped env resets (after ``seed``)."""
+
+    def on_reset(self, obs, mask):
+        """Observation after (auto)reset of the envs in ``mask`` (n,) bool; return new obs."""
+        return obs
+
+    def act(self, action, fresh):
+        """Action given to the env; ``fresh`` (n,) marks envs being autoreset at this step."""
+        return action
+
+    def observe(self, obs, action, fresh):
+        """Observation returned to the agent after a step."""
+        return obs
+
+
+class _SingleAdapter(Wrapper):
+    def __init__(self, env, logic: _Logic):
+        super().__init__(env)
+        self.logic = logic
+        self.observation_space, self.action_space = logic.bind(
+            env, 1, env.observation_space, env.action_space
+        )
+        self._none = np.zeros(1, dtype=bool)
+
+    def __repr__(self):
+        return f"<{type(self.logic).__name__}{self.env}>"
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.logic.seed(seed)
+        self.logic.before_reset()
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self.logic.on_reset(np.asarray(obs)[None], ~self._none)[0], info
+
+    def step(self, action):
+        a = self.logic.act(np.asarray(action)[None], self._none)[0]
+        obs, reward, terminated, truncated, info = self.env.step(a)
+        obs = self.logic.observe(np.asarray(obs)[None], np.asarray(a)[None], self._none)[0]
+        return obs, reward, terminated, truncated, info
+
+
+class _VectorAdapter(VectorWrapper):
+    def __init__(self, env, logic: _Logic):
+        super().__init__(env)
+        self.logic = logic
+        self.single_observation_space, self.single_action_space = logic.bind(
+            env, env.num_envs, env.single_observation_space, env.single_action_space
+        )
+        self.observation_space = batch_space(self.single_observation_space, env.num_envs)
+        self.action_space = batch_space(self.single_action_space, env.num_envs)
+        self._prev_done = np.zeros(env.num_envs, dtype=bool)
+
+    def __repr__(self):
+        return f"<{type(self.logic).__name__}{self.env}>"
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.logic.seed(seed)
+        self.logic.before_reset()
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._prev_done = np.zeros(self.num_envs, dtype=bool)
+        return self.logic.on_reset(obs, np.ones(self.num_envs, dtype=bool)), info
+
+    def step(self, actions):
+        fresh = self._prev_done
+        a = self.logic.act(np.asarray(actions), fresh)
+        obs, reward, terminated, truncated, info = self.env.step(a)
+        if fresh.any():
+            obs = self.logic.on_reset(obs, fresh)
+        obs = self.logic.observe(obs, np.asarray(a), fresh)
+        self._prev_done = np.asarray(terminated) | np.asarray(truncated)
+        return obs, reward, terminated, truncated, info
+
+
+def _box_check(space, name):
+    if not isinstance(space, spaces.Box):
+        raise TypeError(f"{name}: needs a Box space, got {space}")
+
+
+class ActionNoise(_Logic):
+    """Add ``N(0, std^2)`` noise to each action, clipped to the action space.
+
+    Args: ``env``, ``std`` (action units, scalar or per dimension), ``seed``.
+    """
+
+    def __init__(self, std: float, seed: int | None = None):
+        if np.any(np.asarray(std) < 0):
+            raise ValueError(f"ActionNoise: std must be >= 0, got {std}")
+        self.std = np.asarray(std, dtype=np.float64)
+        self.rng = np.random.default_rng(seed)
+
+    def bind(self, env, n, obs_space, act_space):
+        _box_check(act_space, "ActionNoise")
+        return super().bind(env, n, obs_space, act_space)
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng([seed, 1])
+
+    def act(self, action, fresh):
+        a = np.asarray(action, dtype=np.float64)
+        if np.isnan(a).any():
+            raise ValueError(f"ActionNoise: action contains NaN: {action!r}")
+        noisy = a + self.std * self.rng.standard_normal(a.shape)
+        space = self.inner_act_space
+        return np.clip(noisy, space.low, space.high).astype(space.dtype)
+
+
+class ObservationNoise(_Logic):
+    """Add ``N(0, std^2)`` noise to each observation. Args: ``env``, ``std``, ``seed``."""
+
+    def __init__(self, std: float, seed: int | None = None):
+        if np.any(np.asarray(std) < 0):
+            raise ValueError(f"ObservationNoise: std must be >= 0, got {std}")
+        self.std = np.asarray(std, dtype=np.float64)
+        self.rng = np.random.default_rng(seed)
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng([seed, 2])
+
+    def _noisy(self, obs):
+        return (obs + self.std * self.rng.standard_normal(obs.shape)).astype(np.float32)
+
+    def on_reset(self, obs, mask):
+        out = np.array(obs, dtype=np.float32)
+        out[mask] = self._noisy(obs[mask])
+        return out
+
+    def observe(self, obs, action, fresh):
+        out = np.array(obs, dtype=np.float32)
+        out[~fresh] = self._noisy(obs[~fresh])  # fresh ones were noised in on_reset
+        return out
+
+
+class LowPassAction(_Logic):
+    """First-order low-pass filter: ``y <- y + (dt / (T + dt)) (a - y)``, ``y = 0`` at reset.
+
+    Args: ``env``, ``time_constant`` T in s (0 = no filter), ``dt`` control period in s (default:
+    the env's ``1 / metadata["render_fps"]``; give it explicitly for other envs).
+    """
+
+    def __init__(self, time_constant: float, dt: float | None = None):
+        if time_constant < 0:
+            raise ValueError(f"LowPassAction: time_constant must be >= 0, got {time_constant}")
+        self.time_constant, self.dt = float(time_constant), dt
+
+    def bind(self, env, n, obs_space, act_space):
+        _box_check(act_space, "LowPassAction")
+        if self.dt is None:
+            self.dt = 1.0 / env.metadata["render_fps"]
+        self.alpha = self.dt / (self.time_constant + self.dt)
+        self.y = np.zeros((n, *act_space.shape))
+        return super().bind(env, n, obs_space, act_space)
+
+    def on_reset(self, obs, mask):
+        self.y[mask] = 0.0
+        return obs
+
+    def act(self, action, fresh):
+        self.y[fresh] = 0.0
+        self.y = self.y + self.alpha * (np.asarray(action, dtype=np.float64) - self.y)
+        return self.y.astype(self.inner_act_space.dtype)
+
+
+class ObservationHistory(_Logic):
+    """Observation = the last ``k`` (observation, action) pairs, oldest first, flattened.
+
+    At reset the history is filled with the first observation and zero actions.
+    """
+
+    def __init__(self, k: int):
+        if int(k) < 1:
+            raise ValueError(f"ObservationHistory: k must be >= 1, got {k}")
+        self.k = int(k)
+
+    def bind(self, env, n, obs_space, act_space):
+        _box_check(obs_space, "ObservationHistory")
+        if isinstance(act_space, spaces.Discrete):
+            self.act_dim = 1
+        else:
+            _box_check(act_space, "ObservationHistory")
+            self.act_dim = int(np.prod(act_space.shape))
+        self.obs_dim = int(np.prod(obs_space.shape))
+        self.pair = self.obs_dim + self.act_dim
+        act_low = act_space.low if isinstance(act_space, spaces.Box) else np.zeros(1)
+        act_high = act_space.high if isinstance(act_space, spaces.Box) else [act_space.n - 1]
+        low = np.tile(np.concatenate([obs_space.low.ravel(), np.ravel(act_low)]), self.k)
+        high = np.tile(np.concatenate([obs_space.high.ravel(), np.ravel(act_high)]), self.k)
+        self.hist = np.zeros((n, self.k * self.pair), dtype=np.float32)
+        super().bind(env, n, obs_space, act_space)
+        return spaces.Box(low.astype(np.float32), high.astype(np.float32)), act_space
+
+    def on_reset(self, obs, mask):
+        first = np.concatenate(
+            [obs[mask].reshape(-1, self.obs_dim), np.zeros((int(mask.sum()), self.act_dim))], 1
+        )
+        self.hist[mask] = np.tile(first, self.k)
+        return self.hist.copy()
+
+    def observe(self, obs, action, fresh):
+        keep = ~fresh
+        pair = np.concatenate(
+            [obs.reshape(self.n, self.obs_dim), np.reshape(action, (self.n, self.act_dim))], 1
+        )
+        self.hist[keep] = np.concatenate([self.hist[keep, self.pair :], pair[keep]], 1)
+        return self.hist.copy()
+
+
+class AccelerationAction(_Logic):
+    """The action is an acceleration ``a`` in ``[-max_accel, max_accel]`` (m/s^2), integrated
+    into the velocity command ``v <- clip(v + a dt, -max_velocity, max_velocity)`` (m/s) given to
+    the env; ``v = 0`` at reset. For envs whose action is a velocity (the Upkie balancers).
+    """
+
+    def __init__(self, max_accel: float = 10.0, max_velocity: float = 2.0, dt=None):
+        if max_accel <= 0 or max_velocity <= 0:
+            raise ValueError("AccelerationAction: max_accel and max_velocity must be > 0")
+        self.max_accel, self.max_velocity, self.dt = float(max_accel), float(max_velocity), dt
+
+    def bind(self, env, n, obs_space, act_space):
+        _box_check(act_space, "AccelerationAction")
+        if self.dt is None:
+            self.dt = 1.0 / env.metadata["render_fps"]
+        bound = np.minimum(self.max_velocity, act_space.high)
+        self.bound = bound
+        self.v = np.zeros((n, *act_space.shape))
+        super().bind(env, n, obs_space, act_space)
+        new = spaces.Box(-self.max_accel, self.max_accel, act_space.shape, dtype=np.float32)
+        return obs_space, new
+
+    def on_reset(self, obs, mask):
+        self.v[mask] = 0.0
+        return obs
+
+    def act(self, action, fresh):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.v.shape or np.isnan(a).any() or (np.abs(a) > self.max_accel).any():
+            raise ValueError(
+                f"AccelerationAction: action must have shape {self.v.shape[1:]} per env, no NaN, "
+                f"|a| <= {self.max_accel} m/s^2; got {action!r}"
+            )
+        self.v[fresh] = 0.0
+        self.v = np.clip(self.v + a * self.dt, -self.bound, self.bound)
+        return self.v.astype(self.inner_act_space.dtype)
+
+
+class RescaleAction(_Logic):
+    """The agent acts in ``[-1, 1]``; the env receives ``low + (a + 1) (high - low) / 2``."""
+
+    def bind(self, env, n, obs_space, act_space):
+        _box_check(act_space, "RescaleAction")
+        super().bind(env, n, obs_space, act_space)
+        return obs_space, spaces.Box(-1.0, 1.0, act_space.shape, dtype=np.float32)
+
+    def act(self, action, fresh):
+        s = self.inner_act_space
+        a = np.asarray(action, dtype=np.float64)
+        return (s.low + (a + 1.0) * 0.5 * (s.high - s.low)).astype(s.dtype)
+
+
+class ActionDelay(_Logic):
+    """The env receives the action given ``delay`` steps earlier (zeros, i.e. the neutral action of
+    a Box space centred on 0, during the first steps of an episode).
+
+    With ``randomize=True`` each env draws its delay uniformly in ``{0, ..., delay}`` at every
+    (auto)reset: domain randomization of the control delay (seeded by ``seed`` / ``reset(seed)``).
+    """
+
+    def __init__(self, delay: int, randomize: bool = False, seed: int | None = None):
+        if int(delay) < 0:
+            raise ValueError(f"ActionDelay: delay must be >= 0, got {delay}")
+        self.delay, self.randomize = int(delay), bool(randomize)
+        self.rng = np.random.default_rng(seed)
+
+    def bind(self, env, n, obs_space, act_space):
+        _box_check(act_space, "ActionDelay")
+        self.line = np.zeros((self.delay + 1, n, *act_space.shape), dtype=act_space.dtype)
+        self.delays = np.full(n, self.delay)
+        return super().bind(env, n, obs_space, act_space)
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng([seed, 4])
+
+    def _restart(self, mask):
+        self.line[:, mask] = 0
+        if self.randomize:
+            self.delays[mask] = self.rng.integers(0, self.delay + 1, size=int(mask.sum()))
+
+    def on_reset(self, obs, mask):
+        if not isinstance(self.env, VectorEnv) or mask.all():
+            self._restart(mask)
+        return obs
+
+    def act(self, action, fresh):
+        if fresh.any():
+            self._restart(fresh)
+        self.line = np.roll(self.line, -1, axis=0)
+        self.line[-1] = action
+        return self.line[self.delay - self.delays, np.arange(self.n)]
+
+
+class DomainRandomization(_Logic):
+    """Scale model parameters by factors uniform in ``[1 - s, 1 + s]``, resampled at each reset.
+
+    Args:
+        env: a course numpy env (single or batched) whose ``unwrapped.model.params`` holds the
+            parameters (``CartPoleParams``: ``masscart``, ``masspole``, ``length``, ``friction``,
+            ...; ``UpkieParams``: ``body_mass``, ``leg_length``, ``wheel_radius``,
+            ``actuator_time_constant``, ``ground_damping``, ...).
+        scales: ``{name: s}`` relative half-widths, ``0 <= s < 1``.
+        seed: seed of the wrapper's generator.
+
+    Batched envs get one value per env (arrays of shape ``(num_envs,)``).
+    """
+
+    def __init__(self, scales: dict[str, float], seed: int | None = None):
+        for name, s in scales.items():
+            if not 0.0 <= s < 1.0:
+                raise ValueError(f"DomainRandomization: scale of {name!r} must be in [0, 1)")
+        self.scales = dict(scales)
+        self.rng = np.random.default_rng(seed)
+
+    def bind(self, env, n, obs_space, act_space):
+        model = getattr(env.unwrapped, "model", None)
+        if model is None or not hasattr(model, "params"):
+            raise TypeError("DomainRandomization: env.unwrapped.model.params not found")
+        self.params = model.params
+        self.nominal = {}
+        for name in self.scales:
+            if not hasattr(self.params, name):
+                raise ValueError(
+                    f"DomainRandomization: {type(self.params).__name__} has no parameter {name!r}"
+                )
+            value = getattr(self.params, name)
+            if value is None and name == "actuator_time_constant":
+                p = self.params
+                value = p.translational_mass() * p.wheel_radius**2 / p.servo_gain()
+            self.nominal[name] = np.asarray(value, dtype=np.float64)
+        self.single = not isinstance(env, VectorEnv)
+        return super().bind(env, n, obs_space, act_space)
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng([seed, 3])
+
+    def _resample(self, mask):
+        k = int(mask.sum())
+        for name, s in self.scales.items():
+            factors = self.rng.uniform(1.0 - s, 1.0 + s, size=k)
+            if self.single:
+                setattr(self.params, name, float(self.nominal[name] * factors[0]))
+            else:
+                current = np.broadcast_to(getattr(self.params, name), (self.n,)).astype(float)
+                current[mask] = self.nominal[name] * factors
+                setattr(self.params, name, current)
+
+    def on_reset(self, obs, mask):
+        return obs
+
+    def act(self, action, fresh):
+        if fresh.any():
+            self._resample(fresh)
+        return action
+
+    def before_reset(self):
+        """Resample every env's parameters before the env draws its first state."""
+        self._resample(np.ones(self.n, dtype=bool))
