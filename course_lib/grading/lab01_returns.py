@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from course_lib.grading.checks import CheckFailed, Grader, assert_close, compare_with_reference
+from course_lib.rl.advantages import returns_to_go as reference_rewards_to_go
 
 ENV_ID = "course/CartPole-v1"
 
@@ -27,28 +28,6 @@ def reference_discounted_return(rewards, gamma: float) -> float:
     """``sum_t gamma^t rewards[t]`` for a 1-D array of rewards (0 for an empty episode)."""
     rewards = np.asarray(rewards, dtype=float)
     return float(np.sum(rewards * gamma ** np.arange(len(rewards))))
-
-
-def reference_rewards_to_go(rewards, dones, gamma: float) -> np.ndarray:
-    """Discounted returns-to-go within each episode of a buffer.
-
-    Args:
-        rewards: shape (T,) or (T, N), reward of step t (in env n).
-        dones: same shape, True where the episode ended at step t (terminated or truncated).
-        gamma: discount in [0, 1].
-
-    Returns:
-        G, same shape as rewards: ``G[t] = rewards[t] + gamma * (1 - dones[t]) * G[t + 1]``, with
-        ``G[T] = 0`` (an episode cut by the end of the buffer is not bootstrapped).
-    """
-    rewards = np.asarray(rewards, dtype=float)
-    notdone = 1.0 - np.asarray(dones, dtype=float)
-    returns = np.zeros_like(rewards)
-    future = np.zeros_like(rewards[0]) if len(rewards) else 0.0
-    for t in range(len(rewards) - 1, -1, -1):
-        future = rewards[t] + gamma * notdone[t] * future
-        returns[t] = future
-    return returns
 
 
 def reference_rollout(env: gym.Env, policy, seed: int) -> dict:

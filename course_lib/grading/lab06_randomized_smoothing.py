@@ -137,7 +137,7 @@ grade_zero_order_gradient = Grader("zero_order_gradient", reference=reference_ze
 
 @grade_zero_order_gradient.check(points=1)
 def shape_and_seeds_respected(student):
-    _seeds_respected(student, cf.relu, "zero_order_gradient")
+    _seeds_respected(student, cf.quadratic, "zero_order_gradient")
 
 
 @grade_zero_order_gradient.check(points=2)
@@ -174,7 +174,7 @@ def unbiased_on_a_step(student):
 
 @grade_zero_order_gradient.check(points=1, hidden=True)
 def variance_falls_with_the_sample_count(student):
-    _variance_falls(student, cf.step, "zero_order_gradient")
+    _variance_falls(student, cf.quadratic, "zero_order_gradient")
 
 
 @grade_zero_order_gradient.check(points=1, hidden=True)
@@ -203,7 +203,7 @@ grade_first_order_gradient = Grader(
 
 @grade_first_order_gradient.check(points=1)
 def first_order_seeds_respected(student):
-    _seeds_respected(student, _relu_grad, "first_order_gradient")
+    _seeds_respected(student, _quadratic_grad(0.0), "first_order_gradient")
 
 
 @grade_first_order_gradient.check(points=1)
@@ -240,7 +240,7 @@ def first_order_unbiased_on_a_quadratic(student):
 
 @grade_first_order_gradient.check(points=1, hidden=True)
 def first_order_variance_falls(student):
-    _variance_falls(student, _relu_grad, "first_order_gradient")
+    _variance_falls(student, _quadratic_grad(0.0), "first_order_gradient")
 
 
 # ----------------------------------------------------------------------------------------------
