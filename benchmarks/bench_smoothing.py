@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from course_lib.smoothing.bench import format_table, run
+from course_lib.compare.bench import format_table, run
 
 
 def main() -> None:

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from course_lib.compare import learn_or_optimize as compare
+from course_lib.compare.reach_env import DryFrictionReachVectorEnv
 from course_lib.oc.tasks import dry_friction_cartpole
-from course_lib.smoothing import compare
-from course_lib.smoothing.reach_env import DryFrictionReachVectorEnv
 
 
 def test_episode_return_is_minus_the_trajectory_loss_and_autoreset_is_next_step():

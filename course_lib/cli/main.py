@@ -11,7 +11,13 @@ import os
 import sys
 from pathlib import Path
 
-BENCH_TOPICS = ("envs", "dp", "rl", "smoothing")
+BENCH_MODULES = {
+    "envs": "course_lib.envs.bench",
+    "dp": "course_lib.dp.bench",
+    "rl": "course_lib.rl.bench",
+    "smoothing": "course_lib.compare.bench",  # the estimators, and smoothing against PPO
+}
+BENCH_TOPICS = tuple(BENCH_MODULES)
 
 
 class CourseError(Exception):
@@ -232,7 +238,7 @@ def cmd_bench(args) -> int:
     import json
 
     try:
-        module = importlib.import_module(f"course_lib.{args.topic}.bench")
+        module = importlib.import_module(BENCH_MODULES[args.topic])
     except ModuleNotFoundError as error:
         raise CourseError(f"no benchmark for {args.topic} yet ({error})") from None
     results = module.run(quick=args.quick)

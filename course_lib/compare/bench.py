@@ -3,7 +3,7 @@
 1. Throughput of the cart-pole simulators: Pinocchio forward rollouts, Pinocchio rollouts with
    derivatives and the adjoint pass (``loss_and_grad``), and the batched numpy cart-pole used by the
    zero-order estimators (256 rollouts at once). Steps per second, medians of 5 repeats.
-2. The dry-friction task (:mod:`course_lib.smoothing.compare`): each trajectory optimizer and PPO,
+2. The dry-friction task (:mod:`course_lib.compare.learn_or_optimize`): each trajectory optimizer and PPO,
    seed by seed, interleaved so machine load affects all alike; simulator steps and wall time to
    reach the target cost, final cost.
 """
@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
+from course_lib.compare import learn_or_optimize as compare
 from course_lib.oc.tasks import dry_friction_cartpole
-from course_lib.smoothing import compare
 
 
 def _rate(fn, steps: int, repeats: int = 5) -> float:

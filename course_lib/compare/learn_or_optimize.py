@@ -3,7 +3,7 @@ and by PPO, measured the same way.
 
 Both optimize the same thing: the open-loop loss ``L_T(u)`` of
 :func:`course_lib.oc.tasks.dry_friction_cartpole` (PPO through
-:mod:`course_lib.smoothing.reach_env`, whose episode return is ``-L_T``). A run *reaches the target*
+:mod:`course_lib.compare.reach_env`, whose episode return is ``-L_T``). A run *reaches the target*
 the first time the cost of its current solution is at most ``target`` (default 0.02, about 1.3x
 the best cost found): for smoothing, ``L(u_k)``; for PPO, the cost of its deterministic policy,
 evaluated every ``eval_every`` env steps. **Simulator steps** count what the method needed
@@ -115,8 +115,8 @@ def run_smoothing(method: str, seed: int = 0, target: float = TARGET, iterations
 
 def ppo_config(seed: int = 0, total_timesteps: int = 100_000, eval_every: int = 1000):
     """PPO settings for the reach task (16 envs x 50 steps = 16 episodes per update)."""
+    from course_lib.compare.reach_env import register
     from course_lib.rl import TrainConfig
-    from course_lib.smoothing.reach_env import register
 
     return TrainConfig(
         algo="ppo",
@@ -146,8 +146,8 @@ def run_ppo(
     stop_at_target: bool = False,
 ):
     """PPO (``course_lib.rl``) on the same task -> ``(result row, TrainResult)``."""
+    from course_lib.compare.reach_env import policy_controls
     from course_lib.rl import train
-    from course_lib.smoothing.reach_env import policy_controls
 
     config = ppo_config(seed, total_timesteps, eval_every)
     if stop_at_target:

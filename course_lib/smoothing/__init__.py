@@ -7,6 +7,6 @@
 - :mod:`.schedules`: fixed noise schedules; :mod:`.gaussian`: the learned-sigma (KL) variant;
 - :mod:`.optimize`: the smoothed optimization loop;
 - :mod:`.cube`: cube lifting in PyBullet as a black-box problem for zero-order smoothing;
-- :mod:`.reach_env`: the dry-friction trajectory task as a Gymnasium env, for PPO;
-- :mod:`.compare`: learn or optimize, measured; :mod:`.bench`: the benchmark.
+
+The comparison with PPO (learn or optimize?) and the benchmark live in :mod:`course_lib.compare`.
 """
