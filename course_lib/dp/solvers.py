@@ -1,0 +1,364 @@
+"""Value iteration, Q-value iteration, policy evaluation, policy iteration and modified policy iteration.
+
+All solvers work on a :class:`course_lib.dp.mdp.FiniteMDP` and sweep every state at once (compiled
+kernels of :mod:`course_lib.dp.kernels`). Values are in reward units (e.g. the negative cost of the
+pendulum), one entry per state.
+
+Stopping rules. With the Bellman operator ``T`` a ``gamma``-contraction in the sup-norm, after
+``V_{k+1} = T V_k``:
+
+- ``"sup"``: stop when ``||V_{k+1} - V_k||_inf <= tol``; then ``||T V_{k+1} - V_{k+1}|| <= gamma tol``
+  and ``||V_{k+1} - V*||_inf <= gamma / (1 - gamma) ||V_{k+1} - V_k||_inf`` (the reported ``error_bound``).
+- ``"span"`` (no terminal states): stop when ``span(T V_k - V_k) / 2 <= tol`` and return
+  ``V_k + mid(T V_k - V_k) / (1 - gamma)``. Adding a constant ``c`` to ``V`` adds ``gamma c`` to ``T V``,
+  so the shifted vector has Bellman residual exactly ``span / 2``. The span contracts at the rate the
+  controlled chain mixes, often much faster than ``gamma`` (McQueen's bounds; relative value iteration).
+
+Every result carries the Bellman residual of the returned values, measured by one extra sweep.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from course_lib.dp import kernels
+from course_lib.dp.mdp import FiniteMDP
+
+STOPPING_RULES = ("sup", "span")
+
+
+@dataclass
+class DPResult:
+    """The outcome of a dynamic-programming solver.
+
+    Attributes:
+        values: ``(S,)`` value estimate.
+        policy: ``(S,)`` int, greedy with respect to ``values``.
+        iterations: Bellman sweeps (value iteration) or improvement steps (policy iteration).
+        residuals: ``(iterations,)`` stopping quantity of each iteration (sup-norm of the change,
+            or half the span of ``T V - V``).
+        residual: ``||T values - values||_inf`` of the returned values.
+        error_bound: a guaranteed bound on ``||values - V*||_inf`` (inf when ``gamma = 1``).
+        converged: whether the stopping rule was met within the iteration budget.
+        seconds: wall-clock time of the solve.
+        q_values: ``(S, A)`` Q-values (Q-value iteration only).
+    """
+
+    values: np.ndarray
+    policy: np.ndarray
+    iterations: int
+    residuals: np.ndarray
+    residual: float
+    error_bound: float
+    converged: bool
+    seconds: float
+    q_values: np.ndarray | None = None
+
+
+def bellman_backup(mdp: FiniteMDP, V: np.ndarray) -> np.ndarray:
+    """Q-values ``(S, A)`` of acting once then following ``V``: ``R + gamma P V`` (terminals: ``R``)."""
+    V = mdp.check_values(V)
+    Q = np.empty((mdp.num_states, mdp.num_actions))
+    kernels.bellman_q(mdp.next_index, mdp.weights, mdp.rewards, mdp.discount, mdp.terminal, V, Q)
+    return Q
+
+
+def bellman_optimality(mdp: FiniteMDP, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(T V, greedy policy)``: ``(S,)`` float and ``(S,)`` int, in one fused sweep."""
+    V = mdp.check_values(V)
+    TV = np.empty(mdp.num_states)
+    policy = np.empty(mdp.num_states, dtype=np.int64)
+    _sweep(mdp, V, TV, policy)
+    return TV, policy
+
+
+def greedy_policy(mdp: FiniteMDP, V: np.ndarray) -> np.ndarray:
+    """``argmax_a Q[s, a]`` for ``Q = bellman_backup(mdp, V)``: ``(S,)`` int (first maximizer)."""
+    return bellman_optimality(mdp, V)[1]
+
+
+def bellman_residual(mdp: FiniteMDP, V: np.ndarray) -> float:
+    """``||T V - V||_inf``: zero exactly at the optimal values."""
+    TV, _ = bellman_optimality(mdp, V)
+    return float(np.max(np.abs(TV - V))) if V.size else 0.0
+
+
+def value_iteration(
+    mdp: FiniteMDP,
+    tol: float = 1e-6,
+    *,
+    max_iterations: int = 100_000,
+    V0: np.ndarray | None = None,
+    stopping: str = "sup",
+    callback: Callable[[int, np.ndarray], None] | None = None,
+) -> DPResult:
+    """Iterate ``V <- T V`` until the stopping rule (module docstring) holds at ``tol``.
+
+    Args:
+        mdp: the MDP.
+        tol: threshold of the stopping quantity (sup-norm change, or half-span), reward units.
+        max_iterations: sweep budget; ``converged`` is False when it runs out.
+        V0: ``(S,)`` initial values (default zeros).
+        stopping: ``"sup"`` or ``"span"`` (the latter only without terminal states and with gamma < 1).
+        callback: ``callback(k, V_k)`` after each sweep (e.g. to record the error to V*).
+    """
+    _check_solver_args(mdp, tol, max_iterations, stopping)
+    start = time.perf_counter()
+    V = np.zeros(mdp.num_states) if V0 is None else mdp.check_values(V0, "V0").copy()
+    TV = np.empty_like(V)
+    policy = np.empty(mdp.num_states, dtype=np.int64)
+    residuals = []
+    converged = False
+    for k in range(1, max_iterations + 1):  # noqa: B007 (k is returned)
+        _sweep(mdp, V, TV, policy)
+        diff = TV - V
+        if stopping == "sup":
+            r = float(np.max(np.abs(diff)))
+            V, TV = TV, V
+        else:
+            lo, hi = float(diff.min()), float(diff.max())
+            r = (hi - lo) / 2
+            if r <= tol:
+                V = V + (lo + hi) / 2 / (1 - mdp.discount)
+            else:
+                V, TV = TV, V
+        residuals.append(r)
+        if callback is not None:
+            callback(k, V)
+        if r <= tol:
+            converged = True
+            break
+    return _finish(mdp, V, k, residuals, converged, start, stopping)
+
+
+def q_value_iteration(
+    mdp: FiniteMDP,
+    tol: float = 1e-6,
+    *,
+    max_iterations: int = 100_000,
+    Q0: np.ndarray | None = None,
+) -> DPResult:
+    """Iterate ``Q <- R + gamma P max_a' Q`` until ``||Q_{k+1} - Q_k||_inf <= tol``.
+
+    Returns a :class:`DPResult` whose ``q_values`` is ``(S, A)`` and ``values = q_values.max(1)``.
+    """
+    _check_solver_args(mdp, tol, max_iterations, "sup")
+    start = time.perf_counter()
+    S, A = mdp.num_states, mdp.num_actions
+    Q = np.zeros((S, A)) if Q0 is None else np.array(Q0, dtype=float)
+    if Q.shape != (S, A):
+        raise ValueError(f"Q0 must have shape ({S}, {A}), got {Q.shape}")
+    Q_new = np.empty_like(Q)
+    residuals = []
+    converged = False
+    for k in range(1, max_iterations + 1):  # noqa: B007 (k is returned)
+        kernels.bellman_q(
+            mdp.next_index,
+            mdp.weights,
+            mdp.rewards,
+            mdp.discount,
+            mdp.terminal,
+            Q.max(axis=1),
+            Q_new,
+        )
+        r = float(np.max(np.abs(Q_new - Q)))
+        Q, Q_new = Q_new, Q
+        residuals.append(r)
+        if r <= tol:
+            converged = True
+            break
+    result = _finish(mdp, Q.max(axis=1), k, residuals, converged, start, "sup")
+    result.q_values = Q
+    return result
+
+
+def policy_evaluation(
+    mdp: FiniteMDP,
+    policy: np.ndarray,
+    *,
+    method: str = "exact",
+    tol: float = 1e-10,
+    max_iterations: int = 1_000_000,
+    V0: np.ndarray | None = None,
+) -> np.ndarray:
+    """Values ``(S,)`` of a deterministic ``policy`` (``(S,)`` int).
+
+    ``method="exact"`` solves the sparse linear system ``(I - gamma P_pi) V = R_pi`` (SuperLU);
+    ``method="iterative"`` repeats ``V <- T_pi V`` until the sup-norm change is at most ``tol``.
+    With ``gamma = 1`` the policy must reach a terminal state (otherwise the system is singular).
+    """
+    policy = mdp.check_policy(policy).astype(np.int64)
+    if method == "exact":
+        P, R = mdp.policy_matrix(policy)
+        A = (sp.identity(mdp.num_states, format="csc") - mdp.discount * P).tocsc()
+        with np.errstate(all="ignore"):
+            V = spla.spsolve(A, R)
+        if not np.all(np.isfinite(V)):
+            raise ValueError(
+                "policy_evaluation: singular system (with gamma = 1, does the policy reach a terminal state?)"
+            )
+        return np.asarray(V, dtype=float)
+    if method != "iterative":
+        raise ValueError(
+            f"policy_evaluation: method must be 'exact' or 'iterative', got {method!r}"
+        )
+    V = np.zeros(mdp.num_states) if V0 is None else mdp.check_values(V0, "V0").copy()
+    out = np.empty_like(V)
+    for _ in range(max_iterations):
+        _policy_sweep(mdp, policy, V, out)
+        change = float(np.max(np.abs(out - V))) if V.size else 0.0
+        V, out = out, V
+        if change <= tol:
+            return V
+    raise RuntimeError(f"policy_evaluation: no convergence to {tol:g} in {max_iterations} sweeps")
+
+
+def policy_iteration(
+    mdp: FiniteMDP,
+    *,
+    policy0: np.ndarray | None = None,
+    max_iterations: int = 1_000,
+    evaluation: str = "exact",
+) -> DPResult:
+    """Alternate exact policy evaluation and greedy improvement until the policy is stable.
+
+    Improvement keeps the current action unless another one is better by more than 1e-12 (no
+    cycling between ties). ``residuals`` holds the number of changed actions per iteration.
+    """
+    start = time.perf_counter()
+    policy = (
+        greedy_policy(mdp, np.zeros(mdp.num_states))
+        if policy0 is None
+        else mdp.check_policy(policy0).astype(np.int64).copy()
+    )
+    changes = []
+    converged = False
+    s = np.arange(mdp.num_states)
+    for k in range(1, max_iterations + 1):  # noqa: B007 (k is returned)
+        V = policy_evaluation(mdp, policy, method=evaluation)
+        Q = bellman_backup(mdp, V)
+        best = Q.argmax(axis=1)
+        improve = Q[s, best] > Q[s, policy] + 1e-12 * np.maximum(1.0, np.abs(Q[s, policy]))
+        changes.append(int(improve.sum()))
+        if not improve.any():
+            converged = True
+            break
+        policy = np.where(improve, best, policy)
+    result = _finish(mdp, V, k, changes, converged, start, "exact")
+    result.policy = policy
+    return result
+
+
+def modified_policy_iteration(
+    mdp: FiniteMDP,
+    tol: float = 1e-6,
+    *,
+    sweeps: int = 20,
+    max_iterations: int = 100_000,
+    V0: np.ndarray | None = None,
+    stopping: str = "sup",
+) -> DPResult:
+    """Greedy step, then ``sweeps`` sweeps of ``T_pi`` (partial evaluation), repeated.
+
+    ``sweeps = 0`` is value iteration; ``sweeps -> inf`` is policy iteration. The stopping rule is
+    tested on the greedy step ``T V - V`` as in :func:`value_iteration`.
+    """
+    _check_solver_args(mdp, tol, max_iterations, stopping)
+    if sweeps < 0:
+        raise ValueError(f"sweeps must be >= 0, got {sweeps}")
+    start = time.perf_counter()
+    V = np.zeros(mdp.num_states) if V0 is None else mdp.check_values(V0, "V0").copy()
+    U = np.empty_like(V)
+    tmp = np.empty_like(V)
+    policy = np.empty(mdp.num_states, dtype=np.int64)
+    residuals = []
+    converged = False
+    for k in range(1, max_iterations + 1):  # noqa: B007 (k is returned)
+        _sweep(mdp, V, U, policy)
+        diff = U - V
+        if stopping == "sup":
+            r = float(np.max(np.abs(diff)))
+            if r <= tol:
+                V = U
+        else:
+            lo, hi = float(diff.min()), float(diff.max())
+            r = (hi - lo) / 2
+            if r <= tol:
+                V = V + (lo + hi) / 2 / (1 - mdp.discount)
+        residuals.append(r)
+        if r <= tol:
+            converged = True
+            break
+        if sweeps:
+            idx, w, r, g = _policy_arrays(mdp, policy)
+            for _ in range(sweeps):
+                kernels.policy_sweep(idx, w, r, g, U, tmp)
+                U, tmp = tmp, U
+        V, U = U, V
+    return _finish(mdp, V, k, residuals, converged, start, stopping)
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+def _sweep(mdp: FiniteMDP, V, out_V, out_policy):
+    kernels.bellman_max(
+        mdp.next_index, mdp.weights, mdp.rewards, mdp.discount, mdp.terminal, V, out_V, out_policy
+    )
+
+
+def _policy_sweep(mdp: FiniteMDP, policy, V, out_V):
+    kernels.bellman_policy(
+        mdp.next_index, mdp.weights, mdp.rewards, mdp.discount, mdp.terminal, policy, V, out_V
+    )
+
+
+def _policy_arrays(mdp: FiniteMDP, policy):
+    """Compact ``(S, K)`` successors and weights, ``(S,)`` rewards and discounts of ``policy``."""
+    s = np.arange(mdp.num_states)
+    discounts = np.where(mdp.terminal, 0.0, mdp.discount)
+    return mdp.next_index[s, policy], mdp.weights[s, policy], mdp.rewards[s, policy], discounts
+
+
+def _check_solver_args(mdp: FiniteMDP, tol: float, max_iterations: int, stopping: str):
+    if not isinstance(mdp, FiniteMDP):
+        raise TypeError(f"expected a FiniteMDP, got {type(mdp).__name__}")
+    if not tol > 0:
+        raise ValueError(f"tol must be positive, got {tol}")
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
+    if stopping not in STOPPING_RULES:
+        raise ValueError(f"stopping must be one of {STOPPING_RULES}, got {stopping!r}")
+    if stopping == "span" and (mdp.terminal.any() or mdp.discount >= 1):
+        raise ValueError(
+            "the span stopping rule needs gamma < 1 and no terminal states (a constant shift of V "
+            "then shifts T V by gamma times the constant); use stopping='sup'"
+        )
+
+
+def _finish(mdp, V, iterations, residuals, converged, start, stopping) -> DPResult:
+    """Greedy policy and measured residual of the returned values (one extra sweep)."""
+    V = np.ascontiguousarray(V, dtype=float)
+    TV, policy = bellman_optimality(mdp, V)
+    residual = float(np.max(np.abs(TV - V))) if V.size else 0.0
+    gamma = mdp.discount
+    # ||V - V*|| <= ||T V - V|| / (1 - gamma), and after a sup-norm stop also gamma/(1-gamma) r_k
+    bound = residual / (1 - gamma) if gamma < 1 else np.inf
+    if stopping == "sup" and residuals and gamma < 1 and converged:
+        bound = min(bound, gamma / (1 - gamma) * residuals[-1])
+    return DPResult(
+        values=V,
+        policy=policy,
+        iterations=int(iterations),
+        residuals=np.asarray(residuals, dtype=float),
+        residual=residual,
+        error_bound=float(bound),
+        converged=converged,
+        seconds=time.perf_counter() - start,
+    )

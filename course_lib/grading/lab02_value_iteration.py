@@ -1,0 +1,320 @@
+"""Checks of lab 2: the Bellman backup, value iteration with a correct stopping rule, greedy policies.
+
+Graded functions (their names in the lab notebook), on a :class:`course_lib.dp.FiniteMDP` ``mdp``
+with ``S`` states, ``A`` actions and ``K`` successors per (state, action):
+
+- ``bellman_backup(mdp, V) -> Q``: ``(S, A)``, ``Q[s, a] = R[s, a] + gamma sum_k w[s, a, k] V[idx[s, a, k]]``,
+  and ``Q[s, a] = R[s, a]`` for terminal states ``s``.
+- ``value_iteration(mdp, tol, max_iterations=100_000, backup=bellman_backup) -> (V, iterations)``:
+  from ``V_0 = 0``, ``V_k = max_a backup(mdp, V_{k-1})``; stop at the first ``k`` with
+  ``gamma / (1 - gamma) ||V_k - V_{k-1}||_inf <= tol`` (then ``||V_k - V*||_inf <= tol``) or at
+  ``k = max_iterations``; return ``V_k`` and ``k``.
+- ``greedy_policy(mdp, V, backup=bellman_backup) -> policy``: ``(S,)`` ints, ``argmax_a Q[s, a]``.
+- the swing-up (outcome) check runs the student's ``value_iteration`` (with the student's backup) on
+  the discretized pendulum and the greedy controller of its values on Gymnasium's ``Pendulum-v1``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from course_lib.dp import (
+    FiniteMDP,
+    GreedyController,
+    pendulum_swingup,
+    policy_iteration,
+    run_on_gym_pendulum,
+)
+from course_lib.grading.checks import CheckFailed, Grader, as_array, assert_close, fresh_rng, short
+
+SWING_UP_GRID = (101, 101)
+SWING_UP_TORQUES = 5
+SWING_UP_DISCOUNT = 0.99
+SWING_UP_TOL = 0.05  # guaranteed error on the values (reward units; values are about -50 .. 0)
+
+# ----------------------------------------------------------------------------------------------
+# Reference implementations (plain numpy, as a student would write them)
+
+
+def reference_bellman_backup(mdp: FiniteMDP, V: np.ndarray) -> np.ndarray:
+    """``(S, A)`` Q-values of acting once and then collecting ``V``; terminal rows do not bootstrap."""
+    future = np.sum(mdp.weights * V[mdp.next_index], axis=-1)  # (S, A)
+    Q = mdp.rewards + mdp.discount * future
+    return np.where(mdp.terminal[:, None], mdp.rewards, Q)
+
+
+def reference_value_iteration(mdp, tol, max_iterations=100_000, backup=reference_bellman_backup):
+    """Value iteration from zero with the sup-norm stopping rule ``gamma/(1-gamma) ||dV|| <= tol``."""
+    gamma = mdp.discount
+    V = np.zeros(mdp.num_states)
+    for k in range(1, max_iterations + 1):  # noqa: B007 (k is returned)
+        V_new = backup(mdp, V).max(axis=1)
+        change = np.max(np.abs(V_new - V))
+        V = V_new
+        if gamma * change <= tol * (1 - gamma):
+            break
+    return V, k
+
+
+def reference_greedy_policy(mdp, V, backup=reference_bellman_backup):
+    """``argmax_a Q[s, a]`` (first maximizer), ``(S,)`` ints."""
+    return np.argmax(backup(mdp, V), axis=1)
+
+
+# ----------------------------------------------------------------------------------------------
+# Random inputs
+
+
+def random_mdp(
+    rng: np.random.Generator,
+    *,
+    S=None,
+    A=None,
+    K=None,
+    discount=None,
+    terminals=False,
+    dtype=np.float64,
+) -> FiniteMDP:
+    """A random MDP: ``K`` random successors per pair with Dirichlet weights, normal rewards."""
+    S = int(rng.integers(15, 60)) if S is None else S
+    A = int(rng.integers(2, 6)) if A is None else A
+    K = int(rng.integers(1, 5)) if K is None else K
+    discount = float(rng.uniform(0.7, 0.97)) if discount is None else discount
+    index = rng.integers(0, S, (S, A, K)).astype(np.int32)
+    weights = rng.dirichlet(np.ones(K), (S, A)).astype(dtype)
+    if dtype == np.float32:
+        weights[..., 0] = 1 - weights[..., 1:].sum(axis=-1, dtype=np.float32)
+    terminal = np.zeros(S, bool)
+    if terminals:
+        terminal[rng.choice(S, size=max(1, S // 8), replace=False)] = True
+    return FiniteMDP(index, weights, rng.normal(size=(S, A)), discount, terminal)
+
+
+def slow_state_mdp(rng: np.random.Generator) -> FiniteMDP:
+    """Most states settle after one sweep; a few keep changing for a long time.
+
+    States ``0 .. S-m-1`` are absorbing with reward 0 (exact after one sweep); the last ``m`` loop on
+    themselves with probability close to one and earn rewards, so their values converge slowly. A
+    stopping rule that averages the change over states stops far too early here.
+    """
+    S, m, A = int(rng.integers(40, 80)), int(rng.integers(1, 3)), 2
+    index = np.repeat(np.arange(S, dtype=np.int32)[:, None, None], A, axis=1)
+    index = np.concatenate([index, rng.integers(0, S, (S, A, 1)).astype(np.int32)], axis=-1)
+    weights = np.zeros((S, A, 2))
+    weights[..., 0] = 1.0
+    stay = rng.uniform(0.9, 0.99, (m, A))
+    weights[S - m :, :, 0], weights[S - m :, :, 1] = stay, 1 - stay
+    rewards = np.zeros((S, A))
+    rewards[S - m :] = rng.uniform(0.5, 2.0, (m, A))
+    return FiniteMDP(index, weights, rewards, float(rng.uniform(0.9, 0.97)))
+
+
+def _describe(mdp: FiniteMDP) -> str:
+    S, A, K = mdp.next_index.shape
+    return (
+        f"S={S}, A={A}, K={K}, gamma={mdp.discount:.3g}, {int(mdp.terminal.sum())} terminal states"
+    )
+
+
+def _values(output, mdp: FiniteMDP, what: str) -> np.ndarray:
+    V = as_array(output, what)
+    if V.shape != (mdp.num_states,):
+        raise CheckFailed(f"{what}: expected shape ({mdp.num_states},), got {V.shape}")
+    if not np.all(np.isfinite(V)):
+        raise CheckFailed(f"{what}: got non-finite values {short(V)}")
+    return V
+
+
+def _vi_output(output, mdp: FiniteMDP) -> tuple[np.ndarray, int]:
+    if not (isinstance(output, tuple) and len(output) == 2):
+        raise CheckFailed(
+            f"value_iteration must return a pair (V, iterations), got {short(output)}"
+        )
+    V, k = output
+    return _values(V, mdp, "V returned by value_iteration"), k
+
+
+# ----------------------------------------------------------------------------------------------
+# bellman_backup
+
+grade_bellman_backup = Grader("bellman_backup", reference=reference_bellman_backup)
+
+
+def _compare_backup(student, mdp: FiniteMDP, rng: np.random.Generator):
+    V = rng.normal(scale=5.0, size=mdp.num_states)
+    given = V.copy()
+    Q = student(mdp, given)
+    assert_close(Q, reference_bellman_backup(mdp, V), what=f"Q on an MDP with {_describe(mdp)}")
+    if not np.array_equal(given, V):
+        raise CheckFailed("bellman_backup modified V in place")
+
+
+@grade_bellman_backup.check(points=2)
+def matches_reference_on_random_mdps(student):
+    rng = fresh_rng()
+    for _ in range(10):
+        _compare_backup(student, random_mdp(rng), rng)
+
+
+@grade_bellman_backup.check(points=1)
+def terminal_states_do_not_bootstrap(student):
+    rng = fresh_rng()
+    for _ in range(5):
+        _compare_backup(student, random_mdp(rng, terminals=True), rng)
+
+
+@grade_bellman_backup.check(points=1, hidden=True)
+def edge_cases(student):
+    rng = fresh_rng()
+    _compare_backup(student, random_mdp(rng, K=1, discount=0.0), rng)  # Q = R
+    _compare_backup(student, random_mdp(rng, S=7, A=7, dtype=np.float32), rng)
+    _compare_backup(student, random_mdp(rng, discount=1.0 - 1e-9, terminals=True), rng)
+
+
+# ----------------------------------------------------------------------------------------------
+# value_iteration
+
+grade_value_iteration = Grader("value_iteration", reference=reference_value_iteration)
+
+
+@grade_value_iteration.check(points=2)
+def values_within_tol_of_optimal(student):
+    rng = fresh_rng()
+    for trial in range(8):
+        mdp = random_mdp(rng) if trial % 2 else slow_state_mdp(rng)
+        tol = float(10.0 ** rng.uniform(-5, -2))
+        V, _ = _vi_output(student(mdp, tol, backup=reference_bellman_backup), mdp)
+        exact = policy_iteration(mdp).values
+        err = float(np.max(np.abs(V - exact)))
+        if err > tol:
+            raise CheckFailed(
+                f"on an MDP with {_describe(mdp)} and tol={tol:.2g}, ||V - V*||_inf = {err:.3g} > tol"
+            )
+
+
+@grade_value_iteration.check(points=2)
+def stops_at_the_first_sweep_the_bound_allows(student):
+    rng = fresh_rng()
+    for _ in range(6):
+        mdp = random_mdp(rng, S=int(rng.integers(30, 60)))
+        tol = float(10.0 ** rng.uniform(-5, -2))
+        _, k = _vi_output(student(mdp, tol, backup=reference_bellman_backup), mdp)
+        _, expected = reference_value_iteration(mdp, tol)
+        if not isinstance(k, int | np.integer) or abs(int(k) - expected) > 1:
+            raise CheckFailed(
+                f"on an MDP with {_describe(mdp)} and tol={tol:.2g}, value iteration should stop "
+                f"after {expected} sweeps (first k with gamma/(1-gamma) ||V_k - V_(k-1)||_inf <= tol), "
+                f"yours reports {short(k)}"
+            )
+
+
+@grade_value_iteration.check(points=1, hidden=True)
+def terminal_states_discount_zero_and_budget(student):
+    rng = fresh_rng()
+    mdp = random_mdp(rng, terminals=True, discount=0.9)
+    V, _ = _vi_output(student(mdp, 1e-6, backup=reference_bellman_backup), mdp)
+    assert_close(
+        V, policy_iteration(mdp).values, what=f"V on an MDP with {_describe(mdp)}", atol=1e-6
+    )
+    mdp = random_mdp(rng, discount=0.0)
+    V, k = _vi_output(student(mdp, 1e-6, backup=reference_bellman_backup), mdp)
+    assert_close(V, mdp.rewards.max(axis=1), what="V with gamma = 0 (the best immediate reward)")
+    if k != 1:
+        raise CheckFailed(
+            f"with gamma = 0 one sweep is exact: expected 1 iteration, got {short(k)}"
+        )
+    mdp = random_mdp(rng, discount=0.99)
+    V, k = _vi_output(student(mdp, 1e-9, max_iterations=3, backup=reference_bellman_backup), mdp)
+    if k != 3:
+        raise CheckFailed(
+            f"with max_iterations=3 value iteration must stop after 3 sweeps, got {short(k)}"
+        )
+    assert_close(V, reference_value_iteration(mdp, 1e-9, 3)[0], what="V after 3 sweeps")
+
+
+# ----------------------------------------------------------------------------------------------
+# greedy_policy
+
+grade_greedy_policy = Grader("greedy_policy", reference=reference_greedy_policy)
+
+
+def _compare_policy(student, mdp: FiniteMDP, rng: np.random.Generator):
+    V = rng.normal(scale=3.0, size=mdp.num_states)
+    policy = student(mdp, V.copy(), backup=reference_bellman_backup)
+    policy = np.asarray(policy)
+    if policy.shape != (mdp.num_states,) or not np.issubdtype(policy.dtype, np.integer):
+        raise CheckFailed(
+            f"greedy_policy must return ({mdp.num_states},) integers, got {policy.dtype} {policy.shape}"
+        )
+    expected = reference_greedy_policy(mdp, V)
+    wrong = np.flatnonzero(policy != expected)
+    if wrong.size:
+        s = wrong[0]
+        raise CheckFailed(
+            f"on an MDP with {_describe(mdp)}: {wrong.size} state(s) get a non-greedy action, e.g. "
+            f"state {s}: action {policy[s]} instead of {expected[s]}"
+        )
+
+
+@grade_greedy_policy.check(points=1)
+def matches_argmax_of_the_backup(student):
+    rng = fresh_rng()
+    for _ in range(8):
+        _compare_policy(student, random_mdp(rng), rng)
+
+
+@grade_greedy_policy.check(points=1, hidden=True)
+def as_many_states_as_actions(student):
+    rng = fresh_rng()
+    for _ in range(4):
+        _compare_policy(student, random_mdp(rng, S=5, A=5, terminals=True), rng)
+
+
+# ----------------------------------------------------------------------------------------------
+# swing-up: the student's value iteration (with the student's backup) on the pendulum
+
+grade_swing_up = Grader("swing_up", reference=reference_value_iteration)
+_SOLVED: dict[int, tuple] = {}
+
+
+def pendulum_system():
+    """The lab's discretized pendulum (101 x 101 grid, 5 torques, gamma 0.99)."""
+    return pendulum_swingup(*SWING_UP_GRID, SWING_UP_TORQUES, SWING_UP_DISCOUNT)
+
+
+def _student_values(student):
+    """Run the student's value iteration once per function object (both checks share it)."""
+    cached = _SOLVED.get(id(student))
+    if cached is not None and cached[0] is student:
+        return cached[1], cached[2]
+    system = pendulum_system()
+    V, _ = _vi_output(student(system.mdp, SWING_UP_TOL), system.mdp)
+    _SOLVED.clear()
+    _SOLVED[id(student)] = (student, system, V)
+    return system, V
+
+
+def _check_upright(run, what: str):
+    theta = run["states"][:, 0]
+    last = float(np.max(np.abs(theta[-50:])))
+    if last > 0.1:
+        raise CheckFailed(
+            f"{what}: the pendulum is not held upright over the last 50 steps (|theta| up to {last:.2f} rad)"
+        )
+
+
+@grade_swing_up.check(points=2, time_limit=120)
+def greedy_policy_swings_up_from_hanging(student):
+    system, V = _student_values(student)
+    run = run_on_gym_pendulum(GreedyController(system, V), steps=200, initial_state=(np.pi, 0.0))
+    _check_upright(run, "on Pendulum-v1 from hanging at rest")
+
+
+@grade_swing_up.check(points=1, hidden=True, time_limit=120)
+def greedy_policy_swings_up_from_other_states(student):
+    system, V = _student_values(student)
+    for start in ((np.pi - 0.3, 2.0), (2.0, -4.0)):
+        run = run_on_gym_pendulum(GreedyController(system, V), steps=200, initial_state=start)
+        _check_upright(
+            run, f"on Pendulum-v1 from theta={start[0]:.2f} rad, theta_dot={start[1]:.1f} rad/s"
+        )
