@@ -137,3 +137,23 @@ def test_randomized_delay_per_env():
     sent = [venv.logic.act(np.full((64, 1), float(k + 1)), np.zeros(64, bool)) for k in range(4)]
     # at the 4th step, an env with delay d receives the action of step 4 - d (0 = nothing yet)
     assert np.array_equal(sent[3][:, 0], 4.0 - delays)
+
+
+def test_batched_history_survives_autoreset():
+    """An env autoreset mid-batch restarts its history from its first observation."""
+    from course_lib.envs.wrappers import ObservationHistory
+
+    env = ObservationHistory(gym.make_vec("course/CartPole-v1", num_envs=4), 3)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    previous_done = np.zeros(4, dtype=bool)
+    restarted = 0
+    for _ in range(300):
+        obs, _, terminated, truncated, _ = env.step(rng.integers(0, 2, size=4))
+        assert obs.shape == (4, 15)
+        for i in np.flatnonzero(previous_done):  # first observation of a new episode
+            pairs = obs[i].reshape(3, 5)
+            assert np.all(pairs == pairs[0]) and np.all(pairs[:, 4] == 0)
+            restarted += 1
+        previous_done = terminated | truncated
+    assert restarted > 10

@@ -5,10 +5,14 @@ It runs what the course has built so far and writes its evidence into one folder
 1. the cart-pole balanced by a hand-written controller (pole angle and angular-velocity feedback);
 2. the Upkie-like balancer under the slide's controller ``action = 10 * pitch``;
 3. the same controller on the real Upkie model in PyBullet (``course/UpkiePyBullet-v0``);
+4. a balancer trained by PPO on the fast Upkie-like model with the slides' recipe (history,
+   filter, domain randomization, curriculum), evaluated on both simulators
+   (:func:`course_lib.robots.demo.train_and_transfer`);
 
 then ``balancing.png`` (pitch or pole angle against time, in degrees), ``cartpole.gif`` and
-``upkie_like.gif`` (rendered episodes) and ``summary.json`` (steps balanced and returns). The same
-seed gives the same numbers.
+``upkie_like.gif`` (rendered episodes), ``training_curve.png``, ``transfer.md``/``.csv``,
+``upkie_pybullet.gif`` (the trained policy on the PyBullet Upkie), ``balancer/`` (the policy and its
+configuration) and ``summary.json``. The same seed gives the same numbers (except timings).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 import course_lib  # noqa: F401  (registers the environments)
+from course_lib.robots.demo import train_and_transfer
 from course_lib.viz.animation import save_gif
 from course_lib.viz.progress import progress
 
@@ -123,8 +128,12 @@ def run_demo(out: Path, seed: int = 0) -> Path:
             "return": round(float(episode["rewards"].sum()), 6),
             "fell": episode["terminated"],
         }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
     for name in ("cartpole", "upkie_like", "upkie_pybullet"):
         s = summary[name]
         print(f"{name:15s} balanced {s['seconds_balanced']:5.1f} s, return {s['return']:8.2f}")
+
+    print("training a balancer with PPO on course/UpkieLike-v0, then transferring it to PyBullet")
+    summary["trained_balancer"] = train_and_transfer(out, seed)
+    print((out / "transfer.md").read_text())
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return out

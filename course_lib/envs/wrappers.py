@@ -114,10 +114,13 @@ class _VectorAdapter(VectorWrapper):
     def step(self, actions):
         fresh = self._prev_done
         a = self.logic.act(np.asarray(actions), fresh)
-        obs, reward, terminated, truncated, info = self.env.step(a)
-        if fresh.any():
-            obs = self.logic.on_reset(obs, fresh)
-        obs = self.logic.observe(obs, np.asarray(a), fresh)
+        raw, reward, terminated, truncated, info = self.env.step(a)
+        # Envs autoreset at this step return a first observation: on_reset handles their rows,
+        # observe the others; both see the raw observation (their outputs may differ in shape).
+        reset_obs = self.logic.on_reset(raw, fresh) if fresh.any() else None
+        obs = np.array(self.logic.observe(raw, np.asarray(a), fresh))
+        if reset_obs is not None:
+            obs[fresh] = np.asarray(reset_obs)[fresh]
         self._prev_done = np.asarray(terminated) | np.asarray(truncated)
         return obs, reward, terminated, truncated, info
 

@@ -1,0 +1,83 @@
+"""Rewards for the Upkie balancer, on batches of raw states.
+
+A reward function is ``reward_fn(obs, action, prev_action) -> (n,)`` with ``obs`` the ``(n, 4)``
+state reached (``[pitch, ground position, pitch rate, ground velocity]``, rad, m, rad/s, m/s),
+``action`` and ``prev_action`` the ``(n, 1)`` ground-velocity commands (m/s) sent to the robot at
+this step and at the previous one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+LEG_LENGTH = 0.58  # m, Upkie's reward and MPC balancer
+SIGMA = 0.05  # m
+
+
+def tip_position(obs: np.ndarray, leg_length: float = LEG_LENGTH) -> np.ndarray:
+    """Ground position of the tip of the leg, ``p + l sin(pitch)`` in m; obs ``(n, 4)`` -> ``(n,)``."""
+    obs = np.asarray(obs, dtype=np.float64)
+    return obs[:, 1] + leg_length * np.sin(obs[:, 0])
+
+
+def tip_velocity(obs: np.ndarray, leg_length: float = LEG_LENGTH) -> np.ndarray:
+    """Time derivative of :func:`tip_position`, ``v + l cos(pitch) pitch_rate`` in m/s; ``(n,)``."""
+    obs = np.asarray(obs, dtype=np.float64)
+    return obs[:, 3] + leg_length * np.cos(obs[:, 0]) * obs[:, 2]
+
+
+def tip_reward(obs: np.ndarray, leg_length: float = LEG_LENGTH, sigma: float = SIGMA) -> np.ndarray:
+    """The slides' reward ``exp(-(p_tip / sigma)^2)``, in ``(0, 1]``; obs ``(n, 4)`` -> ``(n,)``.
+
+    It is 1 when the tip of the leg stands above the starting point: staying up *and* staying put.
+    """
+    obs = np.asarray(obs, dtype=np.float64)
+    if obs.ndim != 2 or obs.shape[1] < 4:
+        raise ValueError(f"tip_reward: obs must have shape (n, 4), got {obs.shape}")
+    return np.exp(-np.square(tip_position(obs, leg_length) / sigma))
+
+
+def slides_reward(obs, action=None, prev_action=None) -> np.ndarray:
+    """:func:`tip_reward` with the signature of a reward function (actions ignored)."""
+    return tip_reward(obs)
+
+
+def shaped_reward(
+    obs,
+    action,
+    prev_action,
+    velocity_weight: float = 0.1,
+    smoothness_weight: float = 100.0,
+) -> np.ndarray:
+    """Upkie's PPO balancer reward: ``tip - 0.1 |tip velocity| - 100 ||a_t - a_{t-1}||^2``.
+
+    The two penalties ask for a still tip and a smooth command (m/s per 5 ms step).
+    """
+    change = np.asarray(action, dtype=np.float64) - np.asarray(prev_action, dtype=np.float64)
+    change = change.reshape(len(obs), -1)
+    return (
+        tip_reward(obs)
+        - velocity_weight * np.abs(tip_velocity(obs))
+        - smoothness_weight * np.sum(np.square(change), axis=1)
+    )
+
+
+def alive_tip_reward(
+    obs, action=None, prev_action=None, velocity_weight: float = 0.1
+) -> np.ndarray:
+    """``1 + tip - 0.1 |tip velocity|``: a bonus for every step up, so penalties never make
+    falling early the better deal (which :func:`shaped_reward` does with noisy velocity commands)."""
+    return 1.0 + tip_reward(obs) - velocity_weight * np.abs(tip_velocity(obs))
+
+
+def upright_reward(obs, action=None, prev_action=None) -> np.ndarray:
+    """A tempting alternative, ``cos(pitch)``: it rewards standing up but not staying put."""
+    return np.cos(np.asarray(obs, dtype=np.float64)[:, 0])
+
+
+REWARDS = {
+    "tip": slides_reward,
+    "shaped": shaped_reward,
+    "alive_tip": alive_tip_reward,
+    "upright": upright_reward,
+}

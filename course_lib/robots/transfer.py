@@ -1,0 +1,244 @@
+"""Transfer of a balancer to the PyBullet Upkie (or back to the Upkie-like model).
+
+An episode succeeds when the robot is still up after ``steps`` control steps (2000 = 10 s at
+200 Hz). Initial states are drawn from a seeded generator, episode ``i`` from ``[seed, i]``, so
+every policy meets the same 50 starts. Drift is the largest ``|ground position|`` in m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from course_lib.robots.pipeline import BalancerConfig, make_robot_env
+from course_lib.viz.progress import progress
+
+PYBULLET = "course/UpkiePyBullet-v0"
+UPKIE_LIKE = "course/UpkieLike-v0"
+
+
+@dataclass
+class TransferResult:
+    """Per-episode outcomes: ``up`` (n,) bool, ``lengths`` (n,) steps, ``drift`` (n,) m,
+    ``pitch`` the first episode's pitch trace (rad), ``frames`` its camera frames if recorded."""
+
+    env_id: str
+    up: np.ndarray
+    lengths: np.ndarray
+    drift: np.ndarray
+    pitch: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    frames: list = field(default_factory=list)
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.up))
+
+    def summary(self) -> dict:
+        """Share kept up, mean episode length (s), median and max drift (m)."""
+        return {
+            "env": self.env_id,
+            "episodes": int(len(self.up)),
+            "success_rate": self.success_rate,
+            "mean_time_up_s": float(np.mean(self.lengths) * 0.005),
+            "median_drift_m": float(np.median(self.drift)),
+            "max_drift_m": float(np.max(self.drift)),
+        }
+
+
+def initial_states(n: int, seed: int, pitch=0.15, pitch_rate=0.3, velocity=0.2) -> np.ndarray:
+    """``(n, 4)`` initial states, uniform within the given half-widths (rad, rad/s, m/s); the
+    ground position is 0. Row ``i`` comes from the generator seeded with ``[seed, i]``."""
+    half = np.array([pitch, 0.0, pitch_rate, velocity])
+    rows = [np.random.default_rng([seed, i]).uniform(-1.0, 1.0, 4) * half for i in range(n)]
+    return np.array(rows).reshape(n, 4)
+
+
+def _act(policy, obs):
+    with torch.inference_mode():
+        return policy.predict(np.asarray(obs, dtype=np.float32)[None], deterministic=True)[0]
+
+
+def run_episodes(
+    policy,
+    config: BalancerConfig,
+    states: np.ndarray,
+    env_id: str = PYBULLET,
+    steps: int = 2000,
+    frame_every: int = 0,
+    show_progress: bool | None = None,
+    delay: int = 0,
+    max_failures: int | None = None,
+) -> TransferResult:
+    """Run the deterministic policy from each initial state (one env, one episode at a time);
+    ``delay``: command delay in steps added on the robot's side; ``max_failures``: stop early
+    once more episodes than that have failed (the result then holds fewer episodes)."""
+    kwargs = {"render_mode": "rgb_array"} if frame_every else {}
+    env = make_robot_env(config, env_id, delay=delay, **kwargs)
+    up, lengths, drift, frames, pitch = [], [], [], [], []
+    try:
+        for i in progress(
+            range(len(states)), desc=f"episodes on {env_id}", disable=_off(show_progress)
+        ):
+            obs, _ = env.reset(seed=i, options={"state": states[i]})
+            far, fell, t = 0.0, False, 0
+            raw = env.unwrapped
+            for t in range(1, steps + 1):
+                if i == 0 and frame_every and (t - 1) % frame_every == 0:
+                    frames.append(raw.render())
+                obs, _, terminated, truncated, _ = env.step(_act(policy, obs))
+                state = obs[-(4 + 1) : -1] if config.history > 0 else obs
+                far = max(far, abs(float(state[1])))
+                if i == 0:
+                    pitch.append(float(state[0]))
+                if terminated:
+                    fell = True
+                    break
+                if truncated:
+                    break
+            up.append(not fell and t >= steps)
+            lengths.append(t)
+            drift.append(far)
+            if max_failures is not None and len(up) - sum(up) > max_failures:
+                break
+    finally:
+        env.close()
+    return TransferResult(
+        env_id, np.array(up), np.array(lengths), np.array(drift), np.array(pitch), frames
+    )
+
+
+def trace_episode(
+    policy, config: BalancerConfig, state, env_id: str = UPKIE_LIKE, steps: int = 400
+):
+    """Pitch (rad) and policy output mapped to m/s (``3 * a``, before filter) along one episode
+    from ``state``; returns two ``(T,)`` arrays (shorter if the robot falls)."""
+    env = make_robot_env(config, env_id)
+    obs, _ = env.reset(seed=0, options={"state": np.asarray(state, dtype=float)})
+    pitch, command = [], []
+    try:
+        for _ in range(steps):
+            action = _act(policy, obs)
+            obs, _, terminated, _, _ = env.step(action)
+            state_now = obs[-5:-1] if config.history > 0 else obs
+            pitch.append(float(state_now[0]))
+            command.append(3.0 * float(np.ravel(action)[0]))
+            if terminated:
+                break
+    finally:
+        env.close()
+    return np.array(pitch), np.array(command)
+
+
+def run_batched(
+    policy, config: BalancerConfig, states: np.ndarray, steps: int = 2000, delay: int = 0
+):
+    """:func:`run_episodes` on the batched ``course/UpkieLike-v0``: all episodes side by side."""
+    import gymnasium as gym
+
+    from course_lib.envs.wrappers import ActionDelay
+    from course_lib.robots.pipeline import _add_history, add_deploy_wrappers
+
+    n = len(states)
+    env = gym.make_vec(
+        UPKIE_LIKE, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=steps
+    )
+    if delay > 0:
+        env = ActionDelay(env, delay)
+    env = _add_history(add_deploy_wrappers(env, config), config, None)
+    obs, _ = env.reset(seed=0, options={"state": states})
+    running, fell = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
+    lengths, drift = np.zeros(n, dtype=np.int64), np.zeros(n)
+    pitch = []
+    try:
+        for _ in range(steps):
+            with torch.inference_mode():
+                action = policy.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(action)
+            state = obs[:, -5:-1] if config.history > 0 else obs
+            lengths += running
+            drift = np.where(running, np.maximum(drift, np.abs(state[:, 1])), drift)
+            pitch.append(float(state[0, 0]))
+            fell |= running & terminated
+            running &= ~(terminated | truncated)
+            if not running.any():
+                break
+    finally:
+        env.close()
+    up = ~fell & (lengths >= steps)
+    return TransferResult(UPKIE_LIKE, up, lengths, drift, np.array(pitch[: lengths[0]]))
+
+
+def _off(show_progress):
+    return None if show_progress is None else not show_progress
+
+
+def _worker(args):
+    torch.set_num_threads(1)
+    import course_lib  # noqa: F401  (registers the environments in the child)
+
+    policy, config, states, env_id, steps, delay = args
+    return run_episodes(policy, config, states, env_id, steps, show_progress=False, delay=delay)
+
+
+def evaluate_transfer(
+    policy,
+    config: BalancerConfig,
+    n_episodes: int = 50,
+    seed: int = 0,
+    env_id: str = PYBULLET,
+    steps: int = 2000,
+    processes: int = 1,
+    show_progress: bool | None = None,
+    delay: int = 0,
+) -> TransferResult:
+    """Share of ``n_episodes`` seeded episodes in which ``policy`` keeps ``env_id`` up.
+
+    ``delay``: command delay (steps) added on the robot's side. ``processes > 1`` splits the episodes over worker processes (PyBullet allows one robot per
+    process); the result does not depend on it.
+    """
+    if n_episodes < 1 or processes < 1:
+        raise ValueError(
+            f"evaluate_transfer: need n_episodes >= 1, processes >= 1; got {n_episodes}, {processes}"
+        )
+    states = initial_states(n_episodes, seed)
+    if env_id == UPKIE_LIKE:
+        return run_batched(policy, config, states, steps, delay)
+    if processes == 1:
+        return run_episodes(
+            policy, config, states, env_id, steps, show_progress=show_progress, delay=delay
+        )
+    import multiprocessing as mp
+
+    chunks = np.array_split(np.arange(n_episodes), processes)
+    jobs = [(policy, config, states[c], env_id, steps, delay) for c in chunks if len(c)]
+    with mp.get_context("spawn").Pool(len(jobs)) as pool:
+        parts = pool.map(_worker, jobs)
+    return TransferResult(
+        env_id,
+        np.concatenate([p.up for p in parts]),
+        np.concatenate([p.lengths for p in parts]),
+        np.concatenate([p.drift for p in parts]),
+        parts[0].pitch,
+    )
+
+
+def success_table(rows: dict[str, dict]) -> str:
+    """Markdown table of ``{policy name: {env: TransferResult.summary()}}``."""
+    lines = [
+        "| policy | simulator | kept up 10 s | mean time up (s) | median drift (m) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, by_env in rows.items():
+        for env, s in by_env.items():
+            lines.append(
+                f"| {name} | {env} | {s['success_rate']:.0%} of {s['episodes']} | "
+                f"{s['mean_time_up_s']:.2f} | {_num(s['median_drift_m'])} |"
+            )
+    return "\n".join(lines)
+
+
+def _num(x: float) -> str:
+    return "nan" if math.isnan(x) else f"{x:.3f}"

@@ -1,0 +1,198 @@
+"""Wrappers of the balancer pipeline whose core is a pluggable function.
+
+They reuse the batched machinery of :mod:`course_lib.envs.wrappers` (one logic for single and
+batched envs, NEXT_STEP autoreset handled) and call the functions of
+:mod:`course_lib.robots.components`, or a student's versions of them:
+
+- :class:`History`: the last ``k`` (observation, action) pairs, updated by ``push_fn``;
+- :class:`LowPass`: a low-pass filter on the command, stepped by ``step_fn``;
+- :class:`Randomization`: model parameters and control delay drawn by ``sampler`` at each reset;
+- :class:`RewardFunction`: the env's reward replaced by ``reward_fn(obs, action, prev_action)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium.vector import VectorEnv, VectorWrapper
+
+from course_lib.envs.wrappers import LowPassAction, ObservationHistory, _Logic
+from course_lib.robots.components import low_pass_step, push_history, sample_randomization
+
+#: Where each randomized quantity sits when the randomization level is 0 (factors: 1, delay: 0).
+DELAY = "delay"
+
+
+class History(ObservationHistory):
+    """Observation = the last ``k`` (observation, action) pairs, oldest first, flattened.
+
+    Args: ``env``, ``k``, ``push_fn(history (n, k, d), pair (n, d)) -> (n, k, d)``. At reset the
+    history holds ``k`` copies of (first observation, zero action).
+    """
+
+    def __init__(self, k: int, push_fn=push_history):
+        super().__init__(k)
+        self.push_fn = push_fn
+
+    def on_reset(self, obs, mask):
+        self._raw = np.array(obs, dtype=np.float32)
+        return super().on_reset(obs, mask)
+
+    def observe(self, obs, action, fresh):
+        if np.shape(obs)[-1] != self.obs_dim:  # the adapter passed on_reset's output: use raw
+            obs = self._raw
+        keep = ~fresh
+        pair = np.concatenate(
+            [obs.reshape(self.n, self.obs_dim), np.reshape(action, (self.n, self.act_dim))], 1
+        )
+        if keep.any():
+            hist = self.hist[keep].reshape(-1, self.k, self.pair)
+            new = np.asarray(self.push_fn(hist, pair[keep]), dtype=np.float32)
+            if new.shape != hist.shape:
+                raise ValueError(
+                    f"History: push_fn returned shape {new.shape}, expected {hist.shape}"
+                )
+            self.hist[keep] = new.reshape(-1, self.k * self.pair)
+        return self.hist.copy()
+
+
+class LowPass(LowPassAction):
+    """First-order low-pass filter on the action, stepped by ``step_fn(y, a, dt, T) -> y``.
+
+    Args: ``env``, ``time_constant`` T in s, ``dt`` (default: the env's control period),
+    ``step_fn`` (default :func:`~course_lib.robots.components.low_pass_step`).
+    """
+
+    def __init__(self, time_constant: float, dt: float | None = None, step_fn=low_pass_step):
+        super().__init__(time_constant, dt)
+        self.step_fn = step_fn
+
+    def act(self, action, fresh):
+        self.y[fresh] = 0.0
+        y = np.asarray(self.step_fn(self.y, action, self.dt, self.time_constant), dtype=np.float64)
+        if y.shape != self.y.shape:
+            raise ValueError(f"LowPass: step_fn returned shape {y.shape}, expected {self.y.shape}")
+        self.y = y
+        return self.y.astype(self.inner_act_space.dtype)
+
+
+class Randomization(_Logic):
+    """Domain randomization of an Upkie-like model: parameters and control delay, per env.
+
+    Args:
+        env: a ``course/UpkieLike-v0`` env, single or batched.
+        ranges: ``{parameter: (low, high)}`` factors on the nominal ``UpkieParams`` values
+            (``body_mass``, ``leg_length``, ``wheel_radius``, ``actuator_time_constant``, ...),
+            and optionally ``"delay": (low, high)`` in control steps (rounded down).
+        sampler: ``sampler(ranges, n, rng) -> {name: (n,)}``
+            (default :func:`~course_lib.robots.components.sample_randomization`).
+        seed: seed of the generator (``reset(seed=s)`` reseeds it from ``s``).
+        level: in ``[0, 1]``, shrinks every range toward its nominal point (factor 1, delay 0);
+            a curriculum raises it.
+    """
+
+    def __init__(self, ranges: dict, sampler=sample_randomization, seed=None, level: float = 1.0):
+        for name, (low, high) in ranges.items():
+            if not low <= high:
+                raise ValueError(f"Randomization: range of {name!r} has low > high")
+            if name != DELAY and low <= 0:
+                raise ValueError(f"Randomization: factors of {name!r} must be positive")
+            if name == DELAY and low < 0:
+                raise ValueError("Randomization: the delay must be >= 0 steps")
+        self.ranges = {k: (float(a), float(b)) for k, (a, b) in ranges.items()}
+        self.sampler = sampler
+        self.rng = np.random.default_rng(seed)
+        self.level = float(level)
+
+    def bind(self, env, n, obs_space, act_space):
+        model = getattr(env.unwrapped, "model", None)
+        if model is None or not hasattr(model, "params"):
+            raise TypeError("Randomization: env.unwrapped.model.params not found")
+        p = self.params = model.params
+        self.nominal = {}
+        for name in self.ranges:
+            if name == DELAY:
+                continue
+            if not hasattr(p, name):
+                raise ValueError(f"Randomization: {type(p).__name__} has no parameter {name!r}")
+            value = getattr(p, name)
+            if value is None and name == "actuator_time_constant":
+                value = p.translational_mass() * p.wheel_radius**2 / p.servo_gain()
+            self.nominal[name] = float(np.mean(value))
+        max_delay = int(self.ranges.get(DELAY, (0, 0))[1])
+        self.delays = np.zeros(n, dtype=np.int64)
+        self.line = np.zeros((max_delay + 1, n, *act_space.shape), dtype=act_space.dtype)
+        self.single = not isinstance(env, VectorEnv)
+        return super().bind(env, n, obs_space, act_space)
+
+    def seed(self, seed):
+        self.rng = np.random.default_rng([seed, 6])
+
+    def current_ranges(self) -> dict:
+        """The ranges at the current level (each shrunk toward its nominal point)."""
+        out = {}
+        for name, (low, high) in self.ranges.items():
+            base = 0.0 if name == DELAY else 1.0
+            out[name] = (base + self.level * (low - base), base + self.level * (high - base))
+        return out
+
+    def _resample(self, mask):
+        k = int(mask.sum())
+        draws = self.sampler(self.current_ranges(), k, self.rng)
+        for name in self.ranges:
+            values = np.asarray(draws[name], dtype=np.float64).reshape(k)
+            if name == DELAY:
+                self.delays[mask] = np.floor(values).astype(np.int64)
+                continue
+            if self.single:
+                setattr(self.params, name, float(self.nominal[name] * values[0]))
+            else:
+                current = np.broadcast_to(getattr(self.params, name), (self.n,)).astype(float)
+                current[mask] = self.nominal[name] * values
+                setattr(self.params, name, current)
+        self.line[:, mask] = 0
+
+    def before_reset(self):
+        self._resample(np.ones(self.n, dtype=bool))
+
+    def act(self, action, fresh):
+        if fresh.any():
+            self._resample(fresh)
+        self.line = np.roll(self.line, -1, axis=0)
+        self.line[-1] = action
+        delays = np.minimum(self.delays, len(self.line) - 1)
+        return self.line[len(self.line) - 1 - delays, np.arange(self.n)].copy()
+
+
+class RewardFunction(VectorWrapper):
+    """Replace a batched env's reward by ``reward_fn(obs, action, prev_action) -> (n,)``.
+
+    ``obs`` is the ``(n, obs_dim)`` observation returned by the wrapped env, ``action`` the
+    ``(n, act_dim)`` action it received and ``prev_action`` the one before (zeros after a reset).
+    Place it directly on the simulator, so that it sees the true state and command.
+    """
+
+    def __init__(self, env: VectorEnv, reward_fn):
+        super().__init__(env)
+        self.reward_fn = reward_fn
+        shape = (env.num_envs, int(np.prod(env.single_action_space.shape)))
+        self.prev = np.zeros(shape)
+        self._prev_done = np.zeros(env.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        self.prev[:] = 0.0
+        self._prev_done[:] = False
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.float64).reshape(self.prev.shape)
+        self.prev[self._prev_done] = 0.0
+        obs, _, terminated, truncated, info = self.env.step(actions)
+        reward = np.asarray(self.reward_fn(obs, a, self.prev), dtype=np.float64)
+        if reward.shape != (self.num_envs,) or not np.isfinite(reward).all():
+            raise ValueError(
+                f"RewardFunction: reward_fn must return {self.num_envs} finite numbers, got "
+                f"shape {reward.shape}"
+            )
+        self.prev = a.copy()
+        self._prev_done = np.asarray(terminated) | np.asarray(truncated)
+        return obs, reward, terminated, truncated, info

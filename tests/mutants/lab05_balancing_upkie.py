@@ -1,0 +1,122 @@
+"""Plausible wrong answers to lab 5; each must earn less than full marks."""
+
+import numpy as np
+
+from course_lib.rl.policies import ActorCritic
+from course_lib.robots import components, rewards
+from course_lib.robots.pipeline import TrainedBalancer, robust_config, train_balancer
+
+
+def tip_with_cos(obs, leg_length=0.58, sigma=0.05):
+    """Uses cos(pitch) for the horizontal offset of the tip."""
+    p_tip = obs[:, 1] + leg_length * np.cos(obs[:, 0])
+    return np.exp(-np.square(p_tip / sigma))
+
+
+def tip_without_leg(obs, leg_length=0.58, sigma=0.05):
+    """Forgets the leg: rewards the wheel's position only."""
+    return np.exp(-np.square(obs[:, 1] / sigma))
+
+
+def tip_not_squared(obs, leg_length=0.58, sigma=0.05):
+    """exp(-|p_tip| / sigma): a Laplace bump instead of the Gaussian one."""
+    return np.exp(-np.abs(rewards.tip_position(obs, leg_length)) / sigma)
+
+
+def tip_sigma_ignored(obs, leg_length=0.58, sigma=0.05):
+    """Hard-codes sigma = 0.05."""
+    return rewards.tip_reward(obs, leg_length, 0.05)
+
+
+def history_newest_first(history, pair):
+    """History in the wrong order: the newest pair is put first."""
+    return np.concatenate([pair[:, None, :], history[:, :-1]], axis=1)
+
+
+def history_drops_newest(history, pair):
+    """Drops the newest old entry instead of the oldest one."""
+    return np.concatenate([history[:, :-1], pair[:, None, :]], axis=1)
+
+
+def history_in_place(history, pair):
+    """Shifts the caller's array in place (and returns it)."""
+    history[:, :-1] = history[:, 1:].copy()
+    history[:, -1] = pair
+    return history
+
+
+def filter_coefficient_inverted(filtered, action, dt, time_constant):
+    """alpha = T / (T + dt) instead of dt / (T + dt): the filter follows too fast, or not at all."""
+    alpha = time_constant / (time_constant + dt)
+    return filtered + alpha * (action - filtered)
+
+
+def filter_alpha_dt_over_t(filtered, action, dt, time_constant):
+    """alpha = dt / T: explodes at T = 0, slightly too fast otherwise."""
+    alpha = dt / max(time_constant, 1e-12)
+    return filtered + min(alpha, 1.0) * (action - filtered)
+
+
+def filter_forgets_state(filtered, action, dt, time_constant):
+    """Returns alpha * a: forgets the previous output."""
+    return dt / (time_constant + dt) * np.asarray(action)
+
+
+def random_ignores_seed(ranges, n, seed):
+    """Randomization that ignores its seed (a fresh generator every call)."""
+    rng = np.random.default_rng()
+    return {k: rng.uniform(lo, hi, size=n) for k, (lo, hi) in ranges.items()}
+
+
+def random_one_draw_for_all(ranges, n, seed):
+    """Reuses one uniform draw for every parameter: parameters perfectly correlated."""
+    u = np.random.default_rng(seed).uniform(size=n)
+    return {k: lo + (hi - lo) * u for k, (lo, hi) in ranges.items()}
+
+
+def random_ignores_ranges(ranges, n, seed):
+    """Draws in [0, 1] whatever the range."""
+    rng = np.random.default_rng(seed)
+    return {k: rng.uniform(size=n) for k in ranges}
+
+
+def random_reseeds_generator(ranges, n, seed):
+    """Turns a Generator into a fixed seed: the same draws at every reset."""
+    if isinstance(seed, np.random.Generator):
+        seed = 0
+    return components.sample_randomization(ranges, n, seed)
+
+
+def untrained_balancer():
+    """Skips training: a freshly initialised policy."""
+    config = robust_config()
+    obs_dim = 5 * config.history
+    spec = {"kind": "box", "low": [-1.0], "high": [1.0]}
+    return TrainedBalancer(ActorCritic(obs_dim, spec, hidden=(32, 32)), config)
+
+
+def barely_trained_balancer():
+    """Trains for 4096 steps only: not enough to balance anything."""
+    config = robust_config()
+    result = train_balancer(
+        config.replace(ppo={**config.ppo, "total_timesteps": 4096}), show_progress=False
+    )
+    return TrainedBalancer(result.policy, config)
+
+
+MUTANTS = {
+    "grade_tip_reward": [tip_with_cos, tip_without_leg, tip_not_squared, tip_sigma_ignored],
+    "grade_push_history": [history_newest_first, history_drops_newest, history_in_place],
+    "grade_low_pass_step": [
+        filter_coefficient_inverted,
+        filter_alpha_dt_over_t,
+        filter_forgets_state,
+    ],
+    "grade_sample_randomization": [
+        random_ignores_seed,
+        random_one_draw_for_all,
+        random_ignores_ranges,
+        random_reseeds_generator,
+    ],
+    "grade_balancer": [untrained_balancer, barely_trained_balancer],
+}

@@ -1,0 +1,56 @@
+"""The balancer pipeline: configuration round trip, a training that learns and transfers."""
+
+import json
+
+import numpy as np
+import pytest
+
+import course_lib  # noqa: F401
+from course_lib.robots.pipeline import (
+    BalancerConfig,
+    make_robot_env,
+    make_training_env,
+    plain_config,
+    robust_config,
+    train_balancer,
+)
+from course_lib.robots.transfer import PYBULLET, UPKIE_LIKE, evaluate_transfer, initial_states
+
+
+def test_config_round_trip_and_errors(tmp_path):
+    config = robust_config(seed=3)
+    assert BalancerConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    with pytest.raises(ValueError, match="reward"):
+        BalancerConfig(reward="nope")
+    with pytest.raises(ValueError, match="unknown"):
+        BalancerConfig.from_dict({"colour": 1})
+    assert config.train_config().eval_every == 0  # the trainer must not evaluate unwrapped envs
+
+
+def test_training_env_and_robot_env_agree_on_spaces():
+    config = robust_config()
+    env, curriculum = make_training_env(config, 4)
+    robot = make_robot_env(config, UPKIE_LIKE)
+    assert env.single_observation_space.shape == robot.observation_space.shape == (10,)
+    assert env.single_action_space == robot.action_space
+    assert curriculum is not None and curriculum.level == 0.25
+    env.close()
+    robot.close()
+
+
+def test_initial_states_are_seeded_and_bounded():
+    a, b = initial_states(50, 0), initial_states(50, 0)
+    np.testing.assert_array_equal(a, b)
+    assert np.all(np.abs(a) <= [0.15, 0.0, 0.3, 0.2])
+    np.testing.assert_array_equal(initial_states(3, 0), a[:3])  # episode i does not depend on n
+
+
+def test_untrained_policy_falls_on_pybullet():
+    config = plain_config()
+    result = train_balancer(
+        config.replace(ppo={**config.ppo, "total_timesteps": 2048}), show_progress=False
+    )
+    transfer = evaluate_transfer(
+        result.policy, config, 3, seed=0, env_id=PYBULLET, show_progress=False
+    )
+    assert transfer.success_rate == 0.0 and transfer.lengths.max() < 2000
