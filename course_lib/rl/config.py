@@ -1,0 +1,110 @@
+"""The configuration of a training run, saved with the policy it produced."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+ALGORITHMS = ("reinforce", "vpg", "ppo")
+SCHEDULES = ("constant", "linear")
+
+
+@dataclass
+class TrainConfig:
+    """Every knob of :func:`course_lib.rl.trainer.train`.
+
+    Algorithms share one loop: collect a batch, compute returns/advantages, run ``n_epochs``
+    passes of minibatch Adam steps on ``policy loss + vf_coef * value loss - ent_coef * entropy``.
+
+    - ``"reinforce"``: batches of complete episodes (one per env), Monte-Carlo returns-to-go,
+      optionally minus a learned baseline; loss ``-mean(log pi * weight)``.
+    - ``"vpg"``: fixed-length rollouts, GAE advantages from a learned value function, the same
+      loss as REINFORCE.
+    - ``"ppo"``: as VPG with the clipped surrogate and several epochs over the batch.
+
+    Attributes (units: env steps, unless said otherwise):
+        env_id: Gymnasium id (used to build the training and evaluation envs).
+        num_envs: envs stepped together; n_steps: steps per env and rollout (``"reinforce"``: the
+            longest episode allowed).
+        total_timesteps: budget of env steps (all envs, autoreset steps included).
+        total_episodes: also stop after this many finished episodes (None: no limit).
+        batch_size: minibatch size in samples (0: the whole batch).
+        learning_rate, lr_schedule: Adam's step size and its decay (``"linear"`` to 0).
+        clip_range, clip_schedule: PPO's epsilon and its decay.
+        value_steps: extra full-batch Adam steps on the value loss alone after each update.
+        normalize_advantage: standardize advantages over the batch.
+        normalize_obs: running observation normalization (saved with the policy).
+        baseline: REINFORCE with a learned value baseline.
+        eval_every: evaluate at most this often; eval_trigger: only once the training mean
+            return of the last ``trigger_episodes`` episodes reaches it (None: always).
+        solved_threshold: stop when the deterministic evaluation mean reaches it (None: never).
+        solved_length: stop when every evaluation episode lasts this many steps (None: never;
+            with both set, both must hold).
+        log_dir: TensorBoard event files directory (None: in memory only).
+    """
+
+    algo: str = "ppo"
+    env_id: str = "CartPole-v1"
+    env_kwargs: dict = field(default_factory=dict)
+    seed: int = 0
+    num_envs: int = 8
+    n_steps: int = 32
+    total_timesteps: int = 100_000
+    total_episodes: int | None = None
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    n_epochs: int = 10
+    batch_size: int = 256
+    learning_rate: float = 3e-4
+    lr_schedule: str = "constant"
+    clip_range: float = 0.2
+    clip_schedule: str = "constant"
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    value_steps: int = 0
+    target_kl: float | None = None
+    normalize_advantage: bool = True
+    normalize_obs: bool = False
+    reward_scale: float = 1.0
+    baseline: bool = True
+    hidden: tuple[int, ...] = (64, 64)
+    log_std_init: float = 0.0
+    eval_every: int = 10_000
+    eval_episodes: int = 20
+    eval_trigger: float | None = None
+    trigger_episodes: int = 10
+    eval_seed: int = 10_000
+    solved_threshold: float | None = None
+    solved_length: int | None = None
+    log_dir: str | None = None
+
+    def __post_init__(self):
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"algo must be one of {ALGORITHMS}, got {self.algo!r}")
+        for name in ("lr_schedule", "clip_schedule"):
+            if getattr(self, name) not in SCHEDULES:
+                raise ValueError(f"{name} must be one of {SCHEDULES}, got {getattr(self, name)!r}")
+        for name in ("num_envs", "n_steps", "total_timesteps", "n_epochs", "eval_episodes"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.learning_rate <= 0 or self.clip_range <= 0:
+            raise ValueError("learning_rate and clip_range must be positive")
+        self.hidden = tuple(int(h) for h in self.hidden)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown TrainConfig fields: {sorted(unknown)}")
+        return cls(**data)
+
+    def replace(self, **changes) -> TrainConfig:
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,56 @@
+"""Evaluate a policy for N episodes at once in a batched env, with a seed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from course_lib.rl.vector import make_vec_env
+
+
+def _act(policy, obs: np.ndarray, deterministic: bool) -> np.ndarray:
+    """Actions from our policies, SB3 models (``predict`` returning a tuple) or a plain callable."""
+    if hasattr(policy, "predict"):
+        out = policy.predict(obs, deterministic=deterministic)
+        return out[0] if isinstance(out, tuple) else out
+    if callable(policy):
+        return policy(obs)
+    raise TypeError(f"policy must have .predict(obs) or be callable, got {type(policy).__name__}")
+
+
+def evaluate(
+    policy,
+    env_id,
+    n_episodes: int = 20,
+    seed: int = 0,
+    deterministic: bool = True,
+    return_lengths: bool = False,
+    **env_kwargs,
+):
+    """Returns ``(n_episodes,)`` of episodes run side by side, one per env of a batched env.
+
+    Args:
+        policy: an :class:`~course_lib.rl.policies.ActorCritic`, an SB3 model or a callable
+            ``obs (N, obs_dim) -> actions (N, ...)``.
+        env_id: a Gymnasium id (a batched env of ``n_episodes`` copies is built) or an existing
+            vector env with ``num_envs == n_episodes`` (reused, e.g. across evaluations).
+        seed: episode ``i`` starts from ``reset(seed=seed)`` of env ``i`` (seeds ``seed + i``).
+        deterministic: most likely actions (default) or sampled ones.
+        return_lengths: also return the ``(n_episodes,)`` episode lengths (steps).
+    """
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be at least 1, got {n_episodes}")
+    env = make_vec_env(env_id, n_episodes, **env_kwargs) if isinstance(env_id, str) else env_id
+    if env.num_envs != n_episodes:
+        raise ValueError(f"the vector env has {env.num_envs} envs but n_episodes={n_episodes}")
+    obs, _ = env.reset(seed=seed)
+    returns = np.zeros(n_episodes)
+    lengths = np.zeros(n_episodes, dtype=np.int64)
+    running = np.ones(n_episodes, dtype=bool)
+    while running.any():
+        obs, reward, term, trunc, _ = env.step(_act(policy, obs, deterministic))
+        returns += np.where(running, reward, 0.0)
+        lengths += running
+        running &= ~(term | trunc)
+    if isinstance(env_id, str):
+        env.close()
+    return (returns, lengths) if return_lengths else returns
