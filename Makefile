@@ -25,9 +25,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check $(SOURCES)
 	$(BIN)/ruff format --check $(SOURCES)
 
-# Two workers; tests sharing an autograding session stay on one worker (xdist_group).
+# Two workers: notebooks and autograding runs spread over both cores.
 test: lint
-	$(BIN)/python -m pytest -n 2 --dist loadgroup --durations=15
+	$(BIN)/python -m pytest -n 2 --durations=25
 
 format: $(STAMP)
 	$(BIN)/ruff format $(SOURCES)

@@ -34,11 +34,10 @@ def notebook_budget(path: Path) -> float:
     )
 
 
-@pytest.fixture(scope="session")
-def fresh_release(tmp_path_factory) -> Path:
-    dest = tmp_path_factory.mktemp("release")
-    pipeline.release(dest=dest, root=ROOT)
-    return dest
+def fresh_release(lab: str, dest: Path) -> Path:
+    """Release ``lab`` from solutions/ into ``dest`` (as ``course release`` would into labs/)."""
+    pipeline.release([lab], dest=dest, root=ROOT)
+    return dest / lab
 
 
 def test_every_lab_is_released():
@@ -62,8 +61,8 @@ def same_files(a: Path, b: Path) -> list[str]:
 
 
 @pytest.mark.parametrize("lab", LABS)
-def test_released_lab_matches_the_solution(lab, fresh_release):
-    drift = same_files(fresh_release / lab, ROOT / "labs" / lab)
+def test_released_lab_matches_the_solution(lab, tmp_path):
+    drift = same_files(fresh_release(lab, tmp_path), ROOT / "labs" / lab)
     assert not drift, f"labs/{lab} differs from 'course release {lab}' in {drift}"
 
 
@@ -82,15 +81,16 @@ def test_release_holds_no_solution_or_hidden_tests(lab):
     assert any(cell.metadata.get("nbgrader", {}).get("grade") for cell in released.cells)
 
 
-def test_drift_is_detected(tmp_path, fresh_release):
+def test_drift_is_detected(tmp_path):
     """The drift check itself fails on a released notebook edited by hand."""
     lab = LABS[0]
+    released = fresh_release(lab, tmp_path / "release")
     copy = tmp_path / lab
     shutil.copytree(ROOT / "labs" / lab, copy)
     nb = nbformat.read(copy / f"{lab}.ipynb", 4)
     nb.cells[0].source += "\nedited by hand"
     nbformat.write(nb, copy / f"{lab}.ipynb")
-    assert same_files(fresh_release / lab, copy) == [f"{lab}.ipynb"]
+    assert same_files(released, copy) == [f"{lab}.ipynb"]
 
 
 @pytest.mark.parametrize("lab", LABS)
@@ -121,32 +121,28 @@ def read_grades(path: Path) -> dict[str, dict]:
         return {row["student"]: row for row in csv.DictReader(f)}
 
 
-@pytest.fixture(scope="session")
-def graded_labs(tmp_path_factory) -> dict[str, tuple[dict, Path]]:
-    """Autograde, for every lab, the answered release and the untouched release."""
-    results = {}
-    for lab in LABS:
-        subs = tmp_path_factory.mktemp(f"subs-{lab}")
-        released = nbformat.read(ROOT / "labs" / lab / f"{lab}.ipynb", 4)
-        solution = nbformat.read(ROOT / "solutions" / lab / f"{lab}.ipynb", 4)
-        for student, nb in [
-            ("solution", answered_release(released, solution)),
-            ("untouched", released),
-        ]:
-            (subs / student).mkdir()
-            nbformat.write(nb, subs / student / f"{lab}.ipynb")
-        out = tmp_path_factory.mktemp(f"grades-{lab}")
-        grades = pipeline.autograde(lab, subs, out, jobs=2, root=ROOT)
-        results[lab] = ({g.student: g for g in grades}, out)
-    return results
+def grade_solution_and_release(lab: str, tmp: Path) -> tuple[dict, Path]:
+    """Autograde the answered release (a perfect student) and the untouched release of ``lab``."""
+    subs = tmp / "submissions"
+    released = nbformat.read(ROOT / "labs" / lab / f"{lab}.ipynb", 4)
+    solution = nbformat.read(ROOT / "solutions" / lab / f"{lab}.ipynb", 4)
+    for student, nb in [
+        ("solution", answered_release(released, solution)),
+        ("untouched", released),
+    ]:
+        (subs / student).mkdir(parents=True)
+        nbformat.write(nb, subs / student / f"{lab}.ipynb")
+    grades = pipeline.autograde(lab, subs, tmp / "grades", jobs=2, root=ROOT)
+    return {g.student: g for g in grades}, tmp / "grades"
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("autograde")
 @pytest.mark.parametrize("lab", LABS)
-def test_solution_earns_full_marks_and_release_zero(lab, graded_labs):
-    grades, out = graded_labs[lab]
+def test_solution_earns_full_marks_cleanly_and_release_zero(lab, tmp_path):
+    """Gates c, e and a (for the solution) on one autograding run of the lab."""
+    grades, out = grade_solution_and_release(lab, tmp_path)
     solution, untouched = grades["solution"], grades["untouched"]
+    # c: full marks for the solution, 0 for the untouched release, both graded without error
     assert solution.status == "ok", solution.notes
     assert solution.total == solution.max_points > 0, solution.points
     assert untouched.total == 0, untouched.points
@@ -155,14 +151,7 @@ def test_solution_earns_full_marks_and_release_zero(lab, graded_labs):
     rows = read_grades(out / "grades.csv")
     assert float(rows["solution"]["total"]) == solution.max_points
     assert (out / "feedback" / "solution.html").stat().st_size > 1000
-
-
-@pytest.mark.slow
-@pytest.mark.xdist_group("autograde")
-@pytest.mark.parametrize("lab", LABS)
-def test_solution_runs_cleanly_within_budget_and_never_writes_stderr(lab, graded_labs):
-    grades, _ = graded_labs[lab]
-    solution = grades["solution"]
+    # e: no graded cell wrote to stderr; a: no cell raised or timed out, within the time budget
     assert not any("stderr" in n for n in solution.notes), solution.notes
     assert not solution.notes, f"the solution of {lab} raised or timed out: {solution.notes}"
     budget = notebook_budget(ROOT / "solutions" / lab / f"{lab}.ipynb")
