@@ -85,6 +85,9 @@ def nbgrader_command() -> list[str]:
 def _run_nbgrader(args: list[str], cwd: Path, timeout: float | None, log: Path) -> int:
     """Run ``nbgrader ARGS`` in ``cwd``, output to ``log``; return its exit code (-9 on timeout)."""
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONWARNINGS="ignore", COURSE_PROGRESS="0")
+    # nbgrader runs helper programs (alembic) found on PATH: use this interpreter's, even when
+    # its environment is not activated (as under `make test`).
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
     with open(log, "ab") as out:
         try:
             return subprocess.run(
