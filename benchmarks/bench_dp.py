@@ -1,30 +1,11 @@
-"""Dynamic-programming benchmark: prints a table and writes benchmarks/results/dp.json.
+"""The dp benchmark: ``python benchmarks/bench_dp.py [OPTIONS]`` is ``course bench dp``.
 
-Usage: ``python benchmarks/bench_dp.py [--quick]`` (the same as ``course bench dp``).
+It prints a table and writes ``benchmarks/results/dp.json``; ``--help`` lists the options.
 """
 
-import argparse
-import json
-from pathlib import Path
+import sys
 
-from course_lib.dp.bench import format_table, run
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "--quick", action="store_true", help="fewer grids and repeats (about a minute)"
-    )
-    parser.add_argument(
-        "--output", type=Path, default=Path(__file__).parent / "results" / "dp.json"
-    )
-    args = parser.parse_args()
-    results = run(quick=args.quick)
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(results, indent=2, default=str))
-    print(format_table(results))
-    print(f"\nwrote {args.output}")
-
+from course_lib.cli.main import main
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main(["bench", "dp", *sys.argv[1:]]))

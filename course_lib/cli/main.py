@@ -141,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
         "topic", choices=BENCH_TOPICS, metavar="TOPIC", help=f"one of: {', '.join(BENCH_TOPICS)}"
     )
     bench.add_argument("--quick", action="store_true", help="a shorter run (smaller sizes)")
+    bench.add_argument(
+        "--seeds", type=int, default=None, help="seeds per method, for benchmarks that take it (rl)"
+    )
     bench.add_argument("--out", type=Path, default=None, help="where to write the JSON")
     return parser
 
@@ -235,13 +238,21 @@ def cmd_autograde(args) -> int:
 
 def cmd_bench(args) -> int:
     import importlib
+    import inspect
     import json
 
     try:
         module = importlib.import_module(BENCH_MODULES[args.topic])
     except ModuleNotFoundError as error:
         raise CourseError(f"no benchmark for {args.topic} yet ({error})") from None
-    results = module.run(quick=args.quick)
+    options = {"quick": args.quick}
+    if args.seeds is not None:
+        if "seeds" not in inspect.signature(module.run).parameters:
+            raise CourseError(f"the {args.topic} benchmark takes no --seeds")
+        if args.seeds < 1:
+            raise CourseError(f"--seeds must be at least 1, got {args.seeds}")
+        options["seeds"] = args.seeds
+    results = module.run(**options)
     print(module.format_table(results))
     from course_lib.grading.pipeline import course_root
 

@@ -15,7 +15,8 @@ import numpy as np
 import torch
 
 from course_lib.grading.checks import CheckFailed, Grader, assert_close, compare_with_reference
-from course_lib.rl import evaluate, presets, reinforce_loss, returns_to_go, train
+from course_lib.grading.training import check_cartpole_run
+from course_lib.rl import presets, reinforce_loss, returns_to_go, train
 
 ENV_ID = "course/CartPole-v1"
 SOLVED = 475.0
@@ -147,22 +148,15 @@ def large_batch(student):
 
 
 def _check_run(student, seed: int, eval_seed: int):
-    result = student(seed)
-    if not hasattr(result, "policy") or not hasattr(result, "episodes"):
-        raise CheckFailed(
-            f"train_reinforce must return the result of train(), got {type(result).__name__}"
-        )
-    if not result.solved:
-        raise CheckFailed(
-            f"REINFORCE (seed {seed}) did not reach a deterministic mean return of {SOLVED:g} "
-            f"within {result.timesteps} steps ({result.episodes} episodes); last evaluations "
-            f"{[round(e[2]) for e in result.evaluations[-3:]]}"
-        )
-    score = float(np.mean(evaluate(result.policy, ENV_ID, n_episodes=20, seed=eval_seed)))
-    if score < 450.0:
-        raise CheckFailed(
-            f"the trained policy averages {score:.0f} on 20 fresh episodes (need 450)"
-        )
+    check_cartpole_run(
+        student(seed),
+        algorithm="REINFORCE",
+        function="train_reinforce",
+        seed=seed,
+        eval_seed=eval_seed,
+        env_id=ENV_ID,
+        solved=SOLVED,
+    )
 
 
 grade_train_reinforce = Grader("train_reinforce", reference=reference_train_reinforce)

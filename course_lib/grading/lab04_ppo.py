@@ -16,9 +16,9 @@ import numpy as np
 import torch
 
 from course_lib.grading.checks import CheckFailed, Grader, assert_close, compare_with_reference
+from course_lib.grading.training import check_cartpole_run
 from course_lib.rl import (
     clipped_surrogate_loss,
-    evaluate,
     gae,
     normalize_advantages,
     presets,
@@ -229,21 +229,15 @@ def random_batches_value(student):
 
 
 def _check_run(student, seed: int, eval_seed: int):
-    result = student(seed)
-    if not hasattr(result, "policy") or not hasattr(result, "timesteps"):
-        raise CheckFailed(
-            f"train_ppo must return the result of train(), got {type(result).__name__}"
-        )
-    if not result.solved:
-        raise CheckFailed(
-            f"PPO (seed {seed}) did not reach a deterministic mean return of {SOLVED:g} within "
-            f"{result.timesteps} steps; last evaluations {[round(e[2]) for e in result.evaluations[-3:]]}"
-        )
-    score = float(np.mean(evaluate(result.policy, ENV_ID, n_episodes=20, seed=eval_seed)))
-    if score < 450.0:
-        raise CheckFailed(
-            f"the trained policy averages {score:.0f} on 20 fresh episodes (need 450)"
-        )
+    check_cartpole_run(
+        student(seed),
+        algorithm="PPO",
+        function="train_ppo",
+        seed=seed,
+        eval_seed=eval_seed,
+        env_id=ENV_ID,
+        solved=SOLVED,
+    )
 
 
 grade_train_ppo = Grader("train_ppo", reference=reference_train_ppo)
