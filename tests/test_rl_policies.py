@@ -79,3 +79,21 @@ def test_evaluate_is_seeded_and_batched():
 def test_unsupported_spaces_are_rejected():
     with pytest.raises(TypeError, match="not supported"):
         space_spec(gym.spaces.MultiBinary(3))
+
+
+def test_a_gaussian_policy_entropy_loss_rises_above_zero_once_its_std_is_small():
+    """Issue 13: "entropy_loss rises toward 0" holds for softmax policies (entropy >= 0), not for
+    Gaussians, whose differential entropy is negative for std < 1 / sqrt(2 pi e) ~ 0.242
+    (lecture 5, section 3 and the pendulum of section 5)."""
+    obs = torch.zeros(4, 3)
+    threshold = 1 / np.sqrt(2 * np.pi * np.e)
+    for std, sign in ((2.0, -1), (threshold * 1.05, -1), (threshold * 0.95, 1), (0.05, 1)):
+        box = ActorCritic(3, {"kind": "box", "low": [-1], "high": [1]}, log_std_init=np.log(std))
+        _, ent = box.log_prob_entropy(obs, torch.zeros(4, 1))
+        entropy_loss = -ent.mean().item()
+        assert np.sign(entropy_loss) == sign, (std, entropy_loss)
+    cat = ActorCritic(3, {"kind": "discrete", "n": 2})
+    with torch.no_grad():
+        cat.pi.linears[-1].bias.copy_(torch.tensor([0.0, 30.0]))  # almost deterministic
+    _, ent = cat.log_prob_entropy(obs, torch.zeros(4, dtype=torch.long))
+    assert -1e-6 < -ent.mean().item() <= 0.0  # a softmax's entropy_loss stops at 0
