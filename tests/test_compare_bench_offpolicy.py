@@ -54,6 +54,10 @@ def test_ratios_to_first_order_use_medians_and_mark_agents_that_never_reached():
         "| not reached: more than 0.5x |" in table
     )
     assert "| ppo | 14.8x (3/3 seeds) | 10.0x |" in table
+    # every comparison over seeds gives its median with a bootstrap interval (issue 13)
+    assert "| first_order | with derivatives | 3/3 | 2,100 (95% CI 2,000-2,200) |" in table
+    assert "| ppo | plain | 3/3 | 31,000 (95% CI 30,000-32,000) |" in table
+    assert "| sac | plain | 0/3 | - |" in table
 
 
 def test_offpolicy_run_counts_env_steps_and_scores_the_deterministic_policy():

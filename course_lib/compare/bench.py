@@ -25,6 +25,7 @@ from course_lib.compare import learn_or_optimize as compare
 from course_lib.compare import offpolicy
 from course_lib.oc.tasks import dry_friction_cartpole
 from course_lib.viz.progress import progress
+from course_lib.viz.stats import bootstrap_median
 
 
 def _rate(fn, steps: int, repeats: int = 5) -> float:
@@ -124,6 +125,16 @@ def _fmt(value, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
 
+def steps_interval(rows: list[dict], method: str) -> str:
+    """``"2,800 (95% CI 2,250-2,850)"``: median steps to target of ``method``'s seeds that reached
+    it, with a percentile-bootstrap interval over those seeds; ``"-"`` if none reached it."""
+    steps = [r["steps_to_target"] for r in rows if r["method"] == method and r["reached"]]
+    if not steps:
+        return "-"
+    s = bootstrap_median(steps)
+    return f"{s.median:,.0f} ({100 * s.confidence:.0f}% CI {s.low:,.0f}-{s.high:,.0f})"
+
+
 def format_table(results: dict) -> str:
     """Markdown: throughput, then the per-method summary and the per-seed rows."""
     t = results["throughput"]
@@ -142,8 +153,8 @@ def format_table(results: dict) -> str:
         f"PPO / first-order smoothing, median simulator steps to target: "
         f"{_fmt(results['ppo_over_first_order_steps'], '.1f')}x",
         "",
-        "| method | steps are | reached | median steps to target | median time to target (s) "
-        "| median final cost | median best cost |",
+        "| method | steps are | reached | median steps to target (bootstrap CI over the seeds that "
+        "reached it) | median time to target (s) | median final cost | median best cost |",
         "|---|---|---|---|---|---|---|",
     ]
     derivatives = {r["method"] for r in results["rows"] if r.get("with_derivatives")}
@@ -151,7 +162,7 @@ def format_table(results: dict) -> str:
         kind = "with derivatives" if name in derivatives else "plain"
         lines.append(
             f"| {name} | {kind} | {s['reached']}/{s['seeds']} "
-            f"| {_fmt(s['median_steps_to_target'], ',.0f')} "
+            f"| {steps_interval(results['rows'], name)} "
             f"| {_fmt(s['median_seconds_to_target'], '.2f')} | {_fmt(s['median_final_cost'], '.4f')} "
             f"| {_fmt(s['median_best_cost'], '.4f')} |"
         )
