@@ -98,3 +98,18 @@ def test_residual_env_with_zero_action_replays_the_reference_and_its_return_is_m
     assert total[1] == pytest.approx(-task.loss(shifted))
     with pytest.raises(ValueError, match="reference must have"):
         ResidualReachVectorEnv(1, task, reference[:-1])
+
+
+def test_lecture_10_reads_the_measured_file_as_its_prose_says():
+    """Lecture 10, sections 3b and 4, reads ``benchmarks/results/smoothing.json`` in words: no
+    seed of SAC or TD3 reached the target, SAC never left rest (best cost 1.0 on every seed),
+    TD3 left it on some seeds, and PPO needed more steps than their whole budget. A rerun of
+    ``course bench smoothing`` that changes any of this fails here, so the prose is reread."""
+    measured = bench.load_measured()
+    rows = {m: [r for r in measured["rows"] if r["method"] == m] for m in ("sac", "td3", "ppo")}
+    assert len(rows["sac"]) == len(rows["td3"]) == measured["seeds"] >= 3
+    assert not any(r["reached"] for r in rows["sac"] + rows["td3"])
+    assert all(r["best_cost"] == pytest.approx(1.0, abs=1e-3) for r in rows["sac"])
+    assert any(r["best_cost"] < 0.9 for r in rows["td3"])
+    budget = max(r["total_steps"] for r in rows["sac"] + rows["td3"])
+    assert all(r["reached"] and r["steps_to_target"] > budget for r in rows["ppo"])
