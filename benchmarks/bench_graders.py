@@ -9,9 +9,10 @@ grading), and reports per function:
   asks for 0 in at least 1000 gradings of each statistical check);
 - for a mutant, the share of gradings that gave it full marks (at most 1%).
 
-Only the labs in ``LABS`` are swept: their checks are cheap enough to grade thousands of times.
-The training checks of labs 3-5 (one grading trains a policy) and lab 2's swing-up (one grading
-solves a 10^4-state MDP) are left out, and the table says so.
+Every lab's graders are swept except those in ``LEFT_OUT``, whose one grading costs seconds to a
+minute (a swing-up solved, a policy trained, 100 episodes rolled out): thousands of gradings of
+those would take hours, and the table says which they are. Their calibration is measured
+separately (``benchmarks/RESULTS.md``, "Graders: soundness").
 """
 
 from __future__ import annotations
@@ -23,11 +24,24 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-LABS = ("lab02_value_iteration", "lab06_randomized_smoothing")
+LABS = (
+    "lab01_returns",
+    "lab02_value_iteration",
+    "lab03_reinforce",
+    "lab04_ppo",
+    "lab05_balancing_upkie",
+    "lab06_randomized_smoothing",
+)
 N_REFERENCE = 1000
 N_MUTANT = 200
 #: graders whose checks are too costly to sweep (seconds to minutes per grading)
-LEFT_OUT = {"grade_swing_up": "solves the discretized pendulum in each grading"}
+LEFT_OUT = {
+    "grade_swing_up": "solves the discretized pendulum in each grading",
+    "grade_balance_policy": "100 cart-pole episodes under the own-work tracer, about 9 s a grading",
+    "grade_train_reinforce": "trains REINFORCE twice in each grading, about 1 min",
+    "grade_train_ppo": "trains PPO twice in each grading, about 1 min",
+    "grade_balancer": "trains a balancer and runs it on PyBullet in each grading, minutes",
+}
 
 
 def _graders(lab: str) -> dict:
@@ -55,15 +69,19 @@ def sweep(lab: str, n_reference: int, n_mutant: int) -> list[dict]:
     return rows
 
 
-def run(quick: bool = False) -> dict:
-    """Every swept lab; ``quick``: 50 gradings of a reference, 20 of a mutant."""
+def run(quick: bool = False, labs: tuple[str, ...] = LABS) -> dict:
+    """The graders of ``labs`` (default: every lab); ``quick``: 50 gradings of a reference, 20
+    of a mutant."""
+    unknown = sorted(set(labs) - set(LABS))
+    if unknown:
+        raise ValueError(f"bench graders: unknown labs {unknown}; known: {list(LABS)}")
     n_ref, n_mut = (50, 20) if quick else (N_REFERENCE, N_MUTANT)
     start = time.perf_counter()
-    rows = [row for lab in LABS for row in sweep(lab, n_ref, n_mut)]
+    rows = [row for lab in labs for row in sweep(lab, n_ref, n_mut)]
     return {
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "quick": quick,
-        "labs": list(LABS),
+        "labs": list(labs),
         "left_out": LEFT_OUT,
         "rows": rows,
         "seconds": time.perf_counter() - start,
@@ -94,7 +112,9 @@ def format_table(results: dict) -> str:
             f"{r['full_marks']} ({100 * r['full_marks_rate']:.1f}%) | {worst_text} |"
         )
     left = ", ".join(f"`{k}` ({v})" for k, v in results["left_out"].items())
-    lines.append(f"\nLeft out: {left}; labs other than {', '.join(results['labs'])}.")
+    missing = sorted(set(LABS) - set(results["labs"]))
+    others = f"; labs {', '.join(missing)}" if missing else ""
+    lines.append(f"\nLeft out: {left}{others}.")
     return "\n".join(lines)
 
 
@@ -102,10 +122,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="50 / 20 gradings")
     parser.add_argument(
+        "--labs", nargs="+", default=list(LABS), help="labs to sweep (default: all)"
+    )
+    parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "graders.json"
     )
     args = parser.parse_args(argv)
-    results = run(args.quick)
+    results = run(args.quick, tuple(args.labs))
     print(format_table(results))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2, default=str))

@@ -9,6 +9,7 @@ statistical tolerances, and the soundness sweep (:mod:`course_lib.grading.soundn
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,8 @@ import pytest
 from course_lib.dp import GreedyController, run_on_gym_pendulum
 from course_lib.grading import lab02_value_iteration as lab02
 from tests.mutants import lab02_value_iteration as lab02_mutants
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # ----------------------------------------------------------------------------------------------
 # Lab 2: a swing-up from values that are not value iteration's
@@ -396,3 +399,16 @@ def test_bench_graders_sweeps_every_grader_and_mutant_of_a_lab():
         {"rows": rows, "left_out": bench_graders.LEFT_OUT, "labs": ["lab02_value_iteration"]}
     )
     assert table.count("\n| lab02 |") == len(rows)
+
+
+def test_bench_graders_sweeps_every_lab_and_names_what_it_leaves_out():
+    """Every lab is swept by default; an unknown lab is refused by name; the graders too costly
+    to sweep are left out by name, and only those."""
+    from benchmarks import bench_graders
+
+    assert set(bench_graders.LABS) == {p.name for p in (ROOT / "solutions").iterdir() if p.is_dir()}
+    with pytest.raises(ValueError, match="lab99"):
+        bench_graders.run(quick=True, labs=("lab99_nothing",))
+    swept = {n for lab in bench_graders.LABS for n in bench_graders._graders(lab)}
+    assert not swept & set(bench_graders.LEFT_OUT)
+    assert {"grade_discounted_return", "grade_gae", "grade_tip_reward"} <= swept
