@@ -166,6 +166,22 @@ def test_keep_best_returns_the_best_evaluated_policy():
     assert np.mean(again) == pytest.approx(max(scores))
 
 
+def test_keep_best_within_keeps_the_latest_policy_near_the_best_score():
+    """Scores within the tolerance of the best do not rank policies: the latest of them is kept;
+    a later policy below the tolerance is not; tolerance 0 keeps the first best."""
+    from course_lib.rl.trainer import _kept_checkpoint
+
+    runs = [(100.0, 1, "a"), (189.0, 2, "b"), (180.0, 3, "c"), (187.5, 4, "d"), (150.0, 5, "e")]
+    assert _kept_checkpoint(runs, 0.0)[2] == "b"
+    assert _kept_checkpoint(runs, 0.01)[2] == "d"  # 187.5 >= 189 - 1.89
+    assert _kept_checkpoint(runs, 0.05)[2] == "d"  # 180 is within 5%, but 187.5 is later
+    assert _kept_checkpoint(runs, 0.25)[2] == "e"
+    assert _kept_checkpoint([(-10.0, 1, "a"), (-10.05, 2, "b")], 0.01)[2] == "b"
+    assert _kept_checkpoint([], 0.01) is None
+    with pytest.raises(ValueError, match="keep_best_within"):
+        short_ppo(keep_best=True, keep_best_within=1.5)
+
+
 def test_stochastic_evaluation_honours_its_seed():
     """Before: ``deterministic=False`` drew from the global torch RNG, whatever the seed."""
     from course_lib.rl.policies import ActorCritic

@@ -30,6 +30,24 @@ def test_config_round_trip_and_errors(tmp_path):
         BalancerConfig(observation_noise=(0.0, -1.0, 0.0, 0.0))
 
 
+def test_the_recipe_trains_on_every_start_the_robot_is_judged_on():
+    """The curriculum's initial states at full level hold the transfer's initial-state law (a
+    policy meets no start on the robot that it never met in training); before, its pitch rates
+    stopped at 0.2 rad/s against the robot's 0.3 rad/s. Checked on sampled starts, not numbers."""
+    from course_lib.robots.curriculum import CurriculumConfig, initial_state_sampler
+    from course_lib.robots.transfer import initial_state_sampler_like_transfer
+
+    config = robust_config()
+    train_states = initial_state_sampler(CurriculumConfig(**config.curriculum), lambda: 1.0)
+    rng = np.random.default_rng(0)
+    trained = np.abs(train_states(rng, 200_000)).max(axis=0)
+    robot = np.abs(initial_state_sampler_like_transfer()(rng, 200_000)).max(axis=0)
+    assert (trained >= robot - 1e-3).all(), (trained, robot)  # sampled maxima of two supports
+    assert 0 < config.validation_tolerance < 0.05
+    with pytest.raises(ValueError, match="validation_tolerance"):
+        BalancerConfig(validation_tolerance=1.0)
+
+
 def test_training_env_and_robot_env_agree_on_spaces():
     config = robust_config()
     env, curriculum = make_training_env(config, 4)

@@ -43,6 +43,10 @@ class TrainConfig:
             with both set, both must hold).
         keep_best: return the policy of the best evaluation (highest mean return) rather than
             the last one (checkpoint selection by validation; needs evaluations).
+        keep_best_within: with ``keep_best``, return the *latest* evaluated policy whose mean
+            return is within this fraction of the best one (0: the first evaluation with the
+            best score). Scores closer than the evaluation's own noise do not rank policies;
+            among them the one trained longest is kept.
         log_dir: TensorBoard event files directory (None: in memory only).
     """
 
@@ -81,6 +85,7 @@ class TrainConfig:
     solved_threshold: float | None = None
     solved_length: int | None = None
     keep_best: bool = False
+    keep_best_within: float = 0.0
     log_dir: str | None = None
 
     def __post_init__(self):
@@ -105,6 +110,10 @@ class TrainConfig:
         for name in ("batch_size", "ent_coef", "vf_coef", "max_grad_norm", "value_steps"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"TrainConfig: {name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.keep_best_within < 1.0:
+            raise ValueError(
+                f"TrainConfig: keep_best_within must be in [0, 1), got {self.keep_best_within}"
+            )
         for name in ("eval_every",):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"TrainConfig: {name} must be >= 0, got {getattr(self, name)}")

@@ -319,7 +319,7 @@ def train(
     own_eval_env = eval_env is None or eval_factory is not None
     eval_vec = None if own_eval_env else eval_env
     last_eval = -math.inf
-    best = None  # (score, env steps, state dict) of the best evaluation, with keep_best
+    checkpoints = []  # (score, env steps, state dict) of every evaluation, with keep_best
     bar = progress(total=config.total_timesteps, desc=config.algo, disable=_disabled(show_progress))
     try:
         while result.timesteps < config.total_timesteps:
@@ -361,8 +361,10 @@ def train(
                 metrics["eval/mean_reward"] = score
                 metrics["eval/mean_ep_length"] = float(np.mean(lengths))
                 now = time.perf_counter() - start_time
-                if config.keep_best and (best is None or score > best[0]):
-                    best = (score, result.timesteps, copy.deepcopy(policy.state_dict()))
+                if config.keep_best:
+                    checkpoints.append(
+                        (score, result.timesteps, copy.deepcopy(policy.state_dict()))
+                    )
                 result.evaluations.append((result.timesteps, now, score))
                 if _is_solved(config, score, int(lengths.min())):
                     result.solved_timesteps, result.solved_time = result.timesteps, now
@@ -383,6 +385,7 @@ def train(
         if env is None:
             vec.close()
         torch.set_num_threads(previous_threads)
+    best = _kept_checkpoint(checkpoints, config.keep_best_within)
     if best is not None:
         result.final_policy = policy
         result.policy = copy.deepcopy(policy)
@@ -390,6 +393,18 @@ def train(
         result.best_timesteps = best[1]
     result.wall_time = time.perf_counter() - start_time
     return result
+
+
+def _kept_checkpoint(checkpoints: list, within: float):
+    """The checkpoint ``keep_best`` returns: the latest whose score is at least the best score
+    minus ``within`` times its magnitude (``within = 0``: the first with the best score)."""
+    if not checkpoints:
+        return None
+    top = max(score for score, _, _ in checkpoints)
+    if within == 0.0:
+        return next(c for c in checkpoints if c[0] == top)
+    floor = top - within * abs(top)
+    return [c for c in checkpoints if c[0] >= floor][-1]
 
 
 def _spawn_seeds(seed: int, k: int) -> list[int]:

@@ -100,6 +100,8 @@ class BalancerConfig:
             from the transfer's initial-state law, scored by the time spent up within 0.5 m of
             the start; the best validated policy is the one returned (never the robot's
             measurements: PyBullet stays the unseen "real robot").
+        validation_tolerance: scores within this fraction of the best validation do not rank
+            policies (32 episodes cannot tell 1890 from 1880 steps): the latest of them is kept.
         ppo: :class:`~course_lib.rl.config.TrainConfig` fields overriding
             :func:`~course_lib.rl.presets.upkie_like_ppo` (env, seed and evaluation are set here).
         seed: seed of the whole run (training, noise, randomization).
@@ -120,6 +122,7 @@ class BalancerConfig:
     episode_steps: int = 1000
     validation_every: int = 50_000
     validation_episodes: int = 32
+    validation_tolerance: float = 0.0
     ppo: dict = field(default_factory=_ppo_defaults)
     seed: int = 0
 
@@ -127,6 +130,11 @@ class BalancerConfig:
         if self.reward not in REWARDS:
             raise ValueError(
                 f"BalancerConfig: reward must be one of {sorted(REWARDS)}, got {self.reward!r}"
+            )
+        if not 0.0 <= self.validation_tolerance < 1.0:
+            raise ValueError(
+                "BalancerConfig: validation_tolerance must be in [0, 1), got "
+                f"{self.validation_tolerance}"
             )
         for name in ("history", "low_pass", "action_noise", "validation_every"):
             if not getattr(self, name) >= 0:
@@ -162,6 +170,7 @@ class BalancerConfig:
             eval_episodes=self.validation_episodes,
             eval_trigger=None,
             keep_best=self.validation_every > 0,
+            keep_best_within=self.validation_tolerance,
             **ppo,
         )
 
@@ -184,13 +193,25 @@ class BalancerConfig:
         return cls(**data)
 
 
+#: The curriculum's initial states at full level in the recipe: pitch rates up to 0.4 rad/s,
+#: beyond the robot's starts (up to 0.3 rad/s), so that no start on the robot is new.
+ROBUST_CURRICULUM = {**dataclasses.asdict(CurriculumConfig()), "init_pitch_rate": 0.4}
+
+
 #: The two runs of the sim-to-real comparison.
 def robust_config(**changes) -> BalancerConfig:
     """The course's balancer recipe (measured in ``benchmarks/RESULTS.md``, "Balancing Upkie"):
-    the slides' noise, randomization and curriculum, with Upkie's PPO balancer's acceleration
-    action and 10-pair history, a 0.3 m tip kernel, gamma 0.995, and the best policy of the
-    validations on randomized Upkie-like models."""
-    return BalancerConfig(**{"name": "randomized + history", **changes})
+    the slides' noise, randomization and curriculum (its initial states wide enough to hold every
+    start of the robot), with Upkie's PPO balancer's acceleration action and 10-pair history, a
+    0.3 m tip kernel, gamma 0.995, and the latest policy whose validation on randomized
+    Upkie-like models is within 1% of the best."""
+    values = dict(
+        name="randomized + history",
+        curriculum=dict(ROBUST_CURRICULUM),
+        validation_tolerance=0.01,
+    )
+    values.update(changes)
+    return BalancerConfig(**values)
 
 
 def plain_config(**changes) -> BalancerConfig:
