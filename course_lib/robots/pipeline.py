@@ -98,8 +98,8 @@ class BalancerConfig:
         validation_every: env steps between validations (0: none): the deterministic policy on
             ``validation_episodes`` randomized Upkie-like models (full ranges, no noise), 10 s
             from the transfer's initial-state law, scored by the time spent up within 0.5 m of
-            the start; the best validated policy is the one returned (never the robot's
-            measurements: PyBullet stays the unseen "real robot").
+            the start; a validated policy is the one returned, chosen by the validations alone
+            (never the robot's measurements: PyBullet stays the unseen "real robot").
         validation_tolerance: scores within this fraction of the best validation do not rank
             policies (32 episodes cannot tell 1890 from 1880 steps): the latest of them is kept.
         ppo: :class:`~course_lib.rl.config.TrainConfig` fields overriding
@@ -333,7 +333,8 @@ def train_balancer(
 ):
     """Train a balancer with PPO; returns the trainer's ``TrainResult`` (``.policy``, ``.log``,
     ``.wall_time``), with ``result.curriculum_levels`` the ``(steps, level)`` changes. With
-    ``config.validation_every``, ``.policy`` is the best validated one (:func:`make_validation_env`,
+    ``config.validation_every``, ``.policy`` is the latest validated one within
+    ``config.validation_tolerance`` of the best (:func:`make_validation_env`,
     built with the same pieces) and ``.evaluations`` the validation scores."""
     tc = config.train_config()
     env, curriculum = make_training_env(
