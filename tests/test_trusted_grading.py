@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -384,6 +385,20 @@ def test_student_edition_holds_no_answer(student_edition):
             found += [f"{path}: body of {lab}" for lab, body in bodies if body in text]
             found += [f"{path}: a hidden check" for body in hidden if body in text]
     assert not found, found
+
+
+def test_the_edition_has_every_results_file_a_lecture_reads(student_edition):
+    """Lectures 7 and 10 read measured results; without them a student's run stops there."""
+    read = set()
+    for lecture in (ROOT / "lectures").glob("*.ipynb"):
+        read |= set(re.findall(r"benchmarks/results/(\w+\.json)", lecture.read_text()))
+    assert read, "no lecture reads a results file: update this test"
+    missing = [
+        name
+        for name in sorted(read)
+        if not (student_edition / "benchmarks/results" / name).is_file()
+    ]
+    assert not missing, missing
 
 
 def _hidden_check_bodies() -> set[str]:

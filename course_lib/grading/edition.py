@@ -32,7 +32,11 @@ LEFT_OUT_TESTS = {
     "test_sandbox.py",
     "test_executor.py",
     "test_trusted_grading.py",
+    "test_concepts.py",  # the concept map is the instructor's docs/CONCEPTS.md
 }
+# Measured results that lectures read (7: the seed sweep; 10: the learn-or-optimize benchmark):
+# numbers, not answers, and a lecture without them stops at that section.
+EDITION_RESULTS = ("robots.json", "smoothing.json")
 EDITION_FILES = ("pyproject.toml", "constraints.txt", "Makefile", ".gitignore", "LICENSE")
 
 
@@ -59,6 +63,10 @@ def build_student_edition(dest: Path, root: Path) -> Path:
     for name in EDITION_FILES:
         if (root / name).is_file():
             shutil.copy(root / name, dest / name)
+    results = dest / "benchmarks" / "results"
+    results.mkdir(parents=True)
+    for name in EDITION_RESULTS:
+        shutil.copy(root / "benchmarks" / "results" / name, results / name)
     readme = root / "docs" / "STUDENT_README.md"
     shutil.copy(readme, dest / "README.md")
     (dest / "tests").mkdir()
