@@ -31,6 +31,7 @@ LABS = (
     "lab04_ppo",
     "lab05_balancing_upkie",
     "lab06_randomized_smoothing",
+    "lab07_trajectory_optimization",
 )
 N_REFERENCE = 1000
 N_MUTANT = 200
