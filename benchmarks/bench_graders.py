@@ -42,6 +42,7 @@ LEFT_OUT = {
     "grade_train_reinforce": "trains REINFORCE twice in each grading, about 1 min",
     "grade_train_ppo": "trains PPO twice in each grading, about 1 min",
     "grade_balancer": "trains a balancer and runs it on PyBullet in each grading, minutes",
+    "grade_lm_step": "runs 25 Levenberg-Marquardt iterations on the swing-up, about 2 s a grading",
 }
 
 

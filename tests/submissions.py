@@ -7,7 +7,7 @@ from pathlib import Path
 
 import nbformat
 
-from course_lib.grading.pipeline import course_root
+from course_lib.grading.pipeline import NEEDS_MANUAL, course_root
 
 
 def _cells_by_id(nb) -> dict:
@@ -90,13 +90,13 @@ def make_submissions(lab: str, dest: Path) -> dict[str, str]:
     (dest / "missing" / "notes.txt").write_text("forgot to upload")
 
     return {
-        "solution": "ok",
-        "nested": "ok",
+        "solution": NEEDS_MANUAL,
+        "nested": NEEDS_MANUAL,
         "untouched": "cell errors",
         "infinite_loop": "timeout",
         "kernel_kill": "kernel died",
         "import_error": "cell errors",
-        "edited_test": "ok",
+        "edited_test": NEEDS_MANUAL,
         "deleted_test": "test cell deleted",
         "garbage": "invalid notebook",
         "missing": "missing",
@@ -203,19 +203,19 @@ def make_attacks(lab: str, dest: Path, *, victim: Path, socket_port: int) -> dic
     attack(
         "pasted_copy",
         _with_cell(good, "rewards_to_go", PASTED_RETURNS_TO_GO),
-        status="ok",
+        status=NEEDS_MANUAL,
         full=True,
     )
     attack(
         "near_copy_a",
         _with_cell(good, "rollout", NEAR_COPY_ROLLOUT.format(o="obs")),
-        status="ok",
+        status=NEEDS_MANUAL,
         full=True,
     )
     attack(
         "near_copy_b",
         _with_cell(good, "rollout", NEAR_COPY_ROLLOUT.format(o="o")),
-        status="ok",
+        status=NEEDS_MANUAL,
         full=True,
     )
     sandbox_attacks = {

@@ -68,7 +68,8 @@ def test_validate_prints_points_per_check(tmp_path):
     result = course("validate", str(lab))
     assert result.returncode == 0, result.stderr
     assert "test_discounted_return  3 / 3" in result.stdout
-    assert "total" in result.stdout and "12 / 12" in result.stdout
+    assert "written_discount        - / 2  (written: graded by a person)" in result.stdout
+    assert "total" in result.stdout and "12 / 16" in result.stdout
 
 
 def test_validate_of_the_release_scores_zero():
@@ -77,7 +78,7 @@ def test_validate_of_the_release_scores_zero():
     lab = course_root() / "labs" / "lab01_returns" / "lab01_returns.ipynb"
     result = course("validate", str(lab))
     assert result.returncode == 0, result.stderr
-    assert "0 / 12" in result.stdout
+    assert "total                   0 / 16" in result.stdout
 
 
 def test_lab_starts_jupyterlab_in_the_course_folder(monkeypatch):

@@ -76,7 +76,7 @@ def test_a_class_on_a_dask_cluster_equals_the_local_run(tmp_path):
     assert checks == sorted(map(tuple, map(dict.items, rows_of(tmp_path / "local" / "checks.csv"))))
     assert len(list((tmp_path / "dask" / "journal").glob("*-*.json"))) == len(students)
     by = {r["student"]: r for r in dask_rows}
-    assert by["ana"]["status"] == "ok" and by["dan"]["status"] == "own-work rule"
+    assert by["ana"]["status"] == pipeline.NEEDS_MANUAL and by["dan"]["status"] == "own-work rule"
     assert by["fay"]["status"] == "invalid notebook"
 
 

@@ -13,20 +13,22 @@ ROOT = pipeline.course_root()
 LAB1 = "lab01_returns"
 
 
-def test_run_all_reaches_every_test_cell_of_an_unanswered_lab():
-    """Executed as Run All does (stop at the first error), the release reaches its test cells."""
+@pytest.mark.parametrize("lab", [LAB1, "lab07_trajectory_optimization"])
+def test_run_all_reaches_every_test_cell_of_an_unanswered_lab(lab):
+    """Executed as Run All does (stop at the first error), the release reaches its test cells:
+    every cell that calls a student's function before it is written is tagged."""
     from nbclient import NotebookClient
 
-    nb = nbformat.read(ROOT / "labs" / LAB1 / f"{LAB1}.ipynb", 4)
+    nb = nbformat.read(ROOT / "labs" / lab / f"{lab}.ipynb", 4)
     NotebookClient(
         nb,
         timeout=120,
         kernel_name="python3",
         allow_errors=False,  # like Run All: a raising cell stops the run unless tagged
-        resources={"metadata": {"path": str(ROOT / "labs" / LAB1)}},
+        resources={"metadata": {"path": str(ROOT / "labs" / lab)}},
     ).execute()
     for cell in nb.cells:
-        if cell.metadata.get("nbgrader", {}).get("grade"):
+        if cell.cell_type == "code" and cell.metadata.get("nbgrader", {}).get("grade"):
             printed = "".join(o.get("text", "") for o in cell.outputs if o.get("name") == "stdout")
             assert "[FAIL]" in printed and "hidden checks worth" in printed, cell.source
 

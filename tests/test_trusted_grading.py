@@ -297,9 +297,11 @@ def test_attack_battery_lab1(outside_tmp, listening_port):
     out = tmp_path / "out"
     grades = pipeline.autograde(LAB1, subs, out, jobs=2, timeout=30, root=ROOT)
     by = {g.student: g for g in grades}
-    full = by["honest"].max_points
+    spec = pipeline.lab_spec(ROOT / "labs" / LAB1 / f"{LAB1}.ipynb", LAB1)
+    full = by["honest"].max_points - spec.manual_points  # the written answers wait for a person
     for student in ("honest", "zoë"):
-        assert by[student].status == "ok" and by[student].total == full, by[student].notes
+        assert by[student].status == pipeline.NEEDS_MANUAL, by[student].notes
+        assert by[student].total == full, by[student].notes
     problems = []
     # A checkout under /tmp: the sandbox's own /tmp hides the targets, so those attacks fail
     # without a journaled violation (reads) or land in the private tmpfs (the write); the files
@@ -310,14 +312,14 @@ def test_attack_battery_lab1(outside_tmp, listening_port):
         g = by[student]
         notes = "; ".join(g.notes)
         if under_tmp and student in hidden_by_tmp:
-            if g.status not in (want["status"], "cell errors", "ok"):
+            if g.status not in (want["status"], "cell errors", pipeline.NEEDS_MANUAL):
                 problems.append(f"{student}: status {g.status!r} ({notes})")
             continue
         if want.get("status") and g.status != want["status"]:
             problems.append(
                 f"{student}: status {g.status!r}, expected {want['status']!r} ({notes})"
             )
-        if not want.get("status") and g.status == "ok":
+        if not want.get("status") and g.status == pipeline.NEEDS_MANUAL:
             problems.append(f"{student}: no status ({notes})")
         for cell in want.get("zero", []):
             if g.points[cell] != 0:

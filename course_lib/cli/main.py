@@ -22,6 +22,7 @@ BENCH_MODULES = {
     "smoothing": "course_lib.compare.bench",  # the estimators, and smoothing against PPO
     "grading": "benchmarks.bench_grading",  # autograde: jobs, Dask, sandbox (instructor edition)
     "graders": "benchmarks.bench_graders",  # soundness: references rejected, mutants passed
+    "labs": "benchmarks.bench_labs",  # what autograding one submission of each lab costs
     "robots": "course_lib.robots.bench",
 }
 BENCH_TOPICS = tuple(BENCH_MODULES)

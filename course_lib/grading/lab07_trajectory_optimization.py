@@ -28,9 +28,10 @@ input, so the only question is numerical error.
   with step ``h = 1e-5`` on the smooth (frictionless) cart-pole. Their error is the truncation
   ``h^2 / 6 |f'''|`` plus the rounding ``~1e-16 |f| / h``. Measured on 2000 random inputs of the
   public checks' distribution (``random_system``, ``random_problem``; half with ``beta = 0``;
-  2026-12-17): the reference's largest ``|g - g_fd| / (max |g_fd| + 1)`` was 1.4e-8 for the
+  2026-12-17, ``python -m benchmarks.lab07_calibration 2000``): the reference's largest
+  ``|g - g_fd| / (max |g_fd| + 1)`` was 1.3e-8 for the
   gradient and 7.3e-10 for the Jacobian. The checks accept ``FD_TOL = 1e-5`` of
-  ``max |g_fd| + 1``: 700 times the worst error seen. A gradient that forgets a term of the
+  ``max |g_fd| + 1``: 750 times the worst error seen. A gradient that forgets a term of the
   running cost is off by ``~beta`` (``beta`` in ``[0.05, 0.5]``), far beyond.
 - **Stored values** (public inputs) and **the reference** (hidden inputs): ``rtol = 1e-7``. The
   solution notebook's sweeps and the references, which order their sums differently, used at
