@@ -329,9 +329,10 @@ def test_broken_submissions_get_a_status_and_good_ones_keep_full_marks(tmp_path)
     statuses = {s: by_student[s].status for s in expected}
     assert statuses == expected
     # written answers wait for a person: full marks are the automatic points
-    full = by_student["solution"].max_points - pipeline.lab_spec(
-        ROOT / "labs" / lab / f"{lab}.ipynb", lab
-    ).manual_points
+    full = (
+        by_student["solution"].max_points
+        - pipeline.lab_spec(ROOT / "labs" / lab / f"{lab}.ipynb", lab).manual_points
+    )
     for good in ("solution", "nested", "edited_test"):
         assert by_student[good].total == full, (good, by_student[good].points)
     for zero in ("untouched", "kernel_kill", "garbage", "missing"):
