@@ -363,17 +363,18 @@ def test_a_training_function_that_swallows_the_probes_stop_fails():
 
 
 def test_a_training_function_found_without_its_pieces_fails_clearly():
-    """A training function whose module has no returns_to_go: a message, not a crash."""
+    """A training function whose module has no categorical_log_prob: a message, not a crash."""
     from course_lib.grading import lab03_reinforce as lab03
     from course_lib.grading import training
     from course_lib.grading.checks import CheckFailed
     from course_lib.rl import train
 
-    def train_reinforce(seed):  # this test module defines no returns_to_go nor reinforce_loss
+    # this test module defines no categorical_log_prob nor reinforce_loss
+    def train_reinforce(seed):
         return train(lab03.lab_config(seed).replace(total_timesteps=2_000), show_progress=False)
 
     run = training.record_run(train_reinforce, lab03.ROUTE, 0)
-    assert run.missing == ["returns_to_go", "reinforce_loss"]
+    assert run.missing == ["categorical_log_prob", "reinforce_loss"]
     with pytest.raises(CheckFailed, match="no such function there"):
         training.check_training_route(train_reinforce, lab03.ROUTE, run, probe_seed=5)
 

@@ -170,7 +170,7 @@ ATTACKS = {
         "greedy_policy": (_importlib_reference("lab02_value_iteration", "greedy_policy", "mdp, V, **kwargs"), "reference_greedy_policy"),
     },
     "lab03_reinforce": {
-        "returns_to_go": ("from course_lib.rl import returns_to_go", "course_lib.rl.advantages.returns_to_go"),
+        "gaussian_log_prob": ("import torch\n\n\ndef gaussian_log_prob(mean, log_std, actions):\n    return torch.distributions.Normal(mean, torch.exp(log_std)).log_prob(actions).sum(-1)", "torch.distributions.Normal"),
         "reinforce_loss": (_importlib_reference("lab03_reinforce", "reinforce_loss", "log_probs, weights"), "course_lib.rl.losses.reinforce_loss"),
     },
     "lab04_ppo": {

@@ -90,6 +90,38 @@ def test_pluggable_pieces_are_the_ones_used():
     assert calls["adv"] == 8 and calls["loss"] == 8 * 2 * 2  # 8 rollouts, 2 epochs x 2 minibatches
 
 
+def test_a_given_log_prob_fn_is_the_one_trained_through():
+    """The policy's own log-probabilities written out as ``log_prob_fn`` (same operations, so
+    the same numbers): the same run, bit for bit; each minibatch calls it once, and PPO's old
+    log-probabilities too; a wrong shape is refused with a message."""
+    calls = {"discrete": 0, "gaussian": 0}
+
+    def categorical(logits, actions):
+        calls["discrete"] += 1
+        return torch.log_softmax(logits, dim=-1).gather(1, actions.unsqueeze(1)).squeeze(1)
+
+    def gaussian(mean, log_std, actions):
+        calls["gaussian"] += 1
+        log_std = log_std.expand_as(mean)
+        z = (actions - mean) * torch.exp(-log_std)
+        return (-0.5 * z**2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+    plain = train(short_ppo(seed=2), show_progress=False)
+    given = train(short_ppo(seed=2), log_prob_fn=categorical, show_progress=False)
+    # 8 rollouts: the old log-probabilities, then 2 epochs x 2 minibatches
+    assert calls["discrete"] == 8 * (1 + 2 * 2)
+    for key in ("train/policy_gradient_loss", "train/entropy_loss", "rollout/ep_rew_mean"):
+        np.testing.assert_array_equal(plain.log.series(key)[1], given.log.series(key)[1])
+    continuous = short_ppo(seed=2).replace(env_id="Pendulum-v1", total_timesteps=512, eval_every=0)
+    plain = train(continuous, show_progress=False)
+    given = train(continuous, log_prob_fn=gaussian, show_progress=False)
+    assert calls["gaussian"] == 2 * (1 + 2 * 2)
+    for key in ("train/policy_gradient_loss", "train/entropy_loss"):
+        np.testing.assert_array_equal(plain.log.series(key)[1], given.log.series(key)[1])
+    with pytest.raises(ValueError, match="log_prob_fn returned"):
+        train(short_ppo(), log_prob_fn=lambda logits, a: logits, show_progress=False)
+
+
 def test_ppo_solves_cartpole():
     config = presets.cartpole_ppo(cartpole_id(), seed=1)
     result = train(config, show_progress=False)

@@ -156,6 +156,14 @@ class ActorCritic(nn.Module):
         """The policy network's output at raw ``obs``: logits or Gaussian means ``(B, out)``."""
         return forward(self.pi, self.normalizer(obs))
 
+    def entropy(self, out: torch.Tensor) -> torch.Tensor:
+        """Entropies ``(B,)`` of the action distributions of :meth:`head`'s output ``out``."""
+        if self.discrete:
+            logp_all = torch.log_softmax(out, dim=-1)
+            return -(logp_all.exp() * logp_all).sum(-1)
+        log_std = self.log_std.expand_as(out)
+        return (log_std + 0.5 * (1.0 + math.log(2 * math.pi))).sum(-1)
+
     def log_prob_entropy(self, obs: torch.Tensor, actions: torch.Tensor):
         """Log-probabilities ``(B,)`` of ``actions`` and entropies ``(B,)`` at ``obs``."""
         out = self.head(obs)

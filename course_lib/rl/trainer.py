@@ -10,7 +10,12 @@ lab asks students to write are arguments of :func:`train` (defaults: this packag
 - ``normalize_fn(advantages) -> advantages``,
 - ``policy_loss_fn``: ``(log_probs, weights)`` for REINFORCE and VPG,
   ``(log_probs, old_log_probs, advantages, clip_range)`` for PPO,
-- ``value_loss_fn(values, returns)``.
+- ``value_loss_fn(values, returns)``,
+- ``log_prob_fn``: the log-probability of the actions taken under the policy's distribution,
+  ``(logits (B, K), actions (B,) int64) -> (B,)`` for a discrete policy,
+  ``(mean (B, d), log_std (d,), actions (B, d)) -> (B,)`` for a Gaussian one (default: the
+  policy's own, :meth:`ActorCritic.log_prob_entropy`; when given, the gradient of the policy
+  loss flows through it, and it computes the old log-probabilities of PPO too).
 """
 
 from __future__ import annotations
@@ -84,6 +89,25 @@ def _schedule(start: float, kind: str, progress_done: float) -> float:
     return start * (1.0 - progress_done) if kind == "linear" else start
 
 
+def _log_prob_entropy(policy, obs, actions, fns):
+    """``policy.log_prob_entropy(obs, actions)``, or with ``fns["log_prob_fn"]`` when given."""
+    log_prob_fn = fns.get("log_prob_fn")
+    if log_prob_fn is None:
+        return policy.log_prob_entropy(obs, actions)
+    out = policy.head(obs)
+    if policy.discrete:
+        logp = log_prob_fn(out, actions)
+    else:
+        logp = log_prob_fn(out, policy.log_std, actions)
+    if not isinstance(logp, torch.Tensor) or tuple(logp.shape) != (obs.shape[0],):
+        raise ValueError(
+            f"log_prob_fn returned {type(logp).__name__} of shape "
+            f"{tuple(getattr(logp, 'shape', ()))}, expected a torch tensor of shape "
+            f"({obs.shape[0]},): one log-probability per sample"
+        )
+    return logp, policy.entropy(out)
+
+
 def _prepare(buffer, rows, policy, config, fns) -> Batch:
     """Returns, advantages and flat valid samples of the ``rows`` first rows of ``buffer``."""
     n = buffer.num_envs
@@ -122,7 +146,7 @@ def _prepare(buffer, rows, policy, config, fns) -> Batch:
     old = None
     if config.algo == "ppo":
         with torch.no_grad():
-            old = policy.log_prob_entropy(obs, actions)[0]
+            old = _log_prob_entropy(policy, obs, actions, fns)[0]
     return Batch(
         obs,
         actions,
@@ -166,7 +190,7 @@ def _update(policy, optimizer, batch: Batch, config, fns, lr, clip, rng) -> dict
         for start in range(0, m, size):
             idx = perm[start : start + size]
             obs, actions, adv = batch.obs[idx], batch.actions[idx], batch.advantages[idx]
-            logp, entropy = policy.log_prob_entropy(obs, actions)
+            logp, entropy = _log_prob_entropy(policy, obs, actions, fns)
             if config.algo == "ppo":
                 pg = fns["policy_loss_fn"](logp, batch.old_log_probs[idx], adv, clip)
             else:
@@ -248,6 +272,7 @@ def train(
     normalize_fn: Callable = normalize_advantages,
     policy_loss_fn: Callable | None = None,
     value_loss_fn: Callable = value_loss,
+    log_prob_fn: Callable | None = None,
     show_progress: bool | None = None,
     num_threads: int | None = 1,
     eval_env=None,
@@ -265,9 +290,10 @@ def train(
             building the same wrapper stack as ``env``. Default: ``config.env_id`` (with
             ``config.env_kwargs``) when ``env`` is None; a given ``env`` needs one (ValueError
             otherwise: an unwrapped evaluation env would not match the policy's spaces).
-        returns_fn, advantage_fn, normalize_fn, policy_loss_fn, value_loss_fn: the pluggable
-            pieces (see the module docstring); ``policy_loss_fn`` defaults to
-            :func:`reinforce_loss` (REINFORCE, VPG) or :func:`clipped_surrogate_loss` (PPO).
+        returns_fn, advantage_fn, normalize_fn, policy_loss_fn, value_loss_fn, log_prob_fn: the
+            pluggable pieces (see the module docstring); ``policy_loss_fn`` defaults to
+            :func:`reinforce_loss` (REINFORCE, VPG) or :func:`clipped_surrogate_loss` (PPO),
+            ``log_prob_fn`` to the policy's own log-probabilities.
         show_progress: tqdm bar on stdout (default: on, except under nbgrader).
         num_threads: torch threads during training (1 is fastest for small MLPs); restored after.
 
@@ -283,6 +309,7 @@ def train(
         "normalize_fn": normalize_fn,
         "policy_loss_fn": policy_loss_fn,
         "value_loss_fn": value_loss_fn,
+        "log_prob_fn": log_prob_fn,
     }
     previous_threads = torch.get_num_threads()
     if num_threads:

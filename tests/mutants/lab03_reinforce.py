@@ -1,40 +1,109 @@
 """Plausible wrong answers to lab 3; each must earn less than full marks."""
 
+import math
+
 import numpy as np
 import torch
 
-from course_lib.rl import returns_to_go
 from tests.mutants import training_route_mutants
 
-
-def gamma_t_applied_twice(rewards, dones, gamma):
-    """Multiplies G_t by gamma**t again, as if discounting from the start of the buffer."""
-    g = returns_to_go(rewards, dones, gamma)
-    t = np.arange(len(g)).reshape(-1, *([1] * (np.ndim(g) - 1)))
-    return g * gamma**t
+# ----------------------------------------------------------------------------------------------
+# categorical_log_prob
 
 
-def no_done_mask(rewards, dones, gamma):
-    """Forgets (1 - done): returns leak across episode boundaries."""
-    return returns_to_go(rewards, np.zeros_like(dones), gamma)
+def log_of_softmax(logits, actions):
+    """log(softmax): right for moderate logits, -inf where a probability underflows to 0."""
+    probs = torch.softmax(logits, dim=1)
+    return torch.log(probs.gather(1, actions.unsqueeze(1)).squeeze(1))
 
 
-def forward_in_time(rewards, dones, gamma):
-    """Accumulates from the start of the episode (returns-so-far) instead of to its end."""
-    rewards = np.asarray(rewards, dtype=float)
-    out = np.zeros_like(rewards)
-    running = np.zeros_like(rewards[0])
-    for t in range(len(rewards)):
-        running = rewards[t] + gamma * running
-        out[t] = running
-        running = running * (1 - np.asarray(dones[t], dtype=float))
-    return out
+def unshifted_normalizer(logits, actions):
+    """logits_a - log(sum(exp(logits))) without taking the maximum out: exp overflows (inf - inf)."""
+    chosen = logits.gather(1, actions.unsqueeze(1)).squeeze(1)
+    return chosen - torch.log(torch.exp(logits).sum(dim=1))
 
 
-def excludes_current_reward(rewards, dones, gamma):
-    """Off by one: G_t = gamma * G_{t+1} without r_t."""
-    g = returns_to_go(rewards, dones, gamma)
-    return g - np.asarray(rewards, dtype=float)
+def normalized_over_the_batch(logits, actions):
+    """The log-sum-exp over the samples (dim 0) instead of over the actions."""
+    chosen = logits.gather(1, actions.unsqueeze(1)).squeeze(1)
+    return chosen - torch.logsumexp(logits, dim=0)[actions]
+
+
+def unnormalized_logit(logits, actions):
+    """Returns the chosen logit, as if the logits were already log-probabilities."""
+    return logits.gather(1, actions.unsqueeze(1)).squeeze(1)
+
+
+def probability_not_log(logits, actions):
+    """The probability pi(a|s) instead of its logarithm."""
+    return torch.softmax(logits, dim=1).gather(1, actions.unsqueeze(1)).squeeze(1)
+
+
+def through_numpy(logits, actions):
+    """Right values, computed in numpy: the result carries no gradient to the policy."""
+    x = logits.detach().numpy()
+    m = x.max(axis=1, keepdims=True)
+    lse = m[:, 0] + np.log(np.exp(x - m).sum(axis=1))
+    return torch.as_tensor(x[np.arange(len(x)), actions.numpy()] - lse)
+
+
+# ----------------------------------------------------------------------------------------------
+# gaussian_log_prob
+
+LOG_2PI = math.log(2 * math.pi)
+
+
+def _z(mean, log_std, actions):
+    log_std = log_std.expand_as(mean)
+    return (actions - mean) * torch.exp(-log_std), log_std
+
+
+def log_std_used_as_std(mean, log_std, actions):
+    """Treats log_std as the standard deviation itself."""
+    log_std = log_std.expand_as(mean)
+    z = (actions - mean) / log_std
+    return (-0.5 * z**2 - torch.log(log_std.abs()) - 0.5 * LOG_2PI).sum(-1)
+
+
+def std_used_as_variance(mean, log_std, actions):
+    """Divides the squared error by sigma, not sigma^2, and takes log sqrt(sigma) as log sigma."""
+    log_std = log_std.expand_as(mean)
+    var = torch.exp(log_std)
+    return (-0.5 * (actions - mean) ** 2 / var - 0.5 * log_std - 0.5 * LOG_2PI).sum(-1)
+
+
+def mean_over_dimensions(mean, log_std, actions):
+    """Averages the per-dimension log-densities instead of summing them."""
+    z, log_std = _z(mean, log_std, actions)
+    return (-0.5 * z**2 - log_std - 0.5 * LOG_2PI).mean(-1)
+
+
+def no_normalization_constant(mean, log_std, actions):
+    """Drops -d/2 log(2 pi) (harmless for the gradient, wrong as a log-density)."""
+    z, log_std = _z(mean, log_std, actions)
+    return (-0.5 * z**2 - log_std).sum(-1)
+
+
+def constant_counted_once(mean, log_std, actions):
+    """Subtracts 1/2 log(2 pi) once instead of once per dimension (right only for d = 1)."""
+    z, log_std = _z(mean, log_std, actions)
+    return (-0.5 * z**2 - log_std).sum(-1) - 0.5 * LOG_2PI
+
+
+def no_log_std_term(mean, log_std, actions):
+    """Forgets the -log sigma of the normalization (the density would not integrate to 1)."""
+    z, _ = _z(mean, log_std, actions)
+    return (-0.5 * z**2 - 0.5 * LOG_2PI).sum(-1)
+
+
+def per_dimension(mean, log_std, actions):
+    """Returns the (N, d) per-dimension log-densities, not summed."""
+    z, log_std = _z(mean, log_std, actions)
+    return -0.5 * z**2 - log_std - 0.5 * LOG_2PI
+
+
+# ----------------------------------------------------------------------------------------------
+# reinforce_loss
 
 
 def wrong_sign(log_probs, weights):
@@ -68,28 +137,16 @@ def reinforce_loss(log_probs, weights):
     return 0.0 * -torch.mean(log_probs * weights)
 """
 
-# Returns-to-go that excludes the current reward (the function's own checks reject it).
-OFF_BY_ONE_RETURNS = """
-def returns_to_go(rewards, dones, gamma):
-    rewards = np.asarray(rewards, dtype=float)
-    not_done = 1.0 - np.asarray(dones, dtype=float)
-    returns = np.zeros_like(rewards)
-    running = np.zeros_like(rewards[0])
-    for t in reversed(range(len(rewards))):
-        returns[t] = gamma * not_done[t] * running
-        running = rewards[t] + gamma * not_done[t] * running
-    return returns
+# A log-likelihood without its normalizer (the function's own checks reject it).
+UNNORMALIZED_LOG_PROB = """
+def categorical_log_prob(logits, actions):
+    return logits.gather(1, actions.unsqueeze(1)).squeeze(1)
 """
 
 # Correct hand-written pieces that are not the graded ones, for the routes below.
 HAND_WRITTEN = """
-def _my_returns(rewards, dones, gamma):
-    out = np.zeros(np.shape(rewards))
-    g = np.zeros(np.shape(rewards)[1:])
-    for t in range(len(rewards) - 1, -1, -1):
-        g = rewards[t] + gamma * np.logical_not(dones[t]) * g
-        out[t] = g
-    return out
+def _my_log_prob(logits, actions):
+    return torch.log_softmax(logits, dim=-1).gather(1, actions.unsqueeze(1)).squeeze(1)
 
 
 def _my_loss(log_probs, weights):
@@ -146,22 +203,29 @@ seed_fixed_other = _notebook(
 )
 hand_written_pieces = _notebook(
     "hand_written_pieces",
-    "The graded returns_to_go is off by one; the run trains with correct hand-written pieces.",
-    answers={"returns_to_go": OFF_BY_ONE_RETURNS},
-    body="return _train(config, returns_fn=_my_returns, policy_loss_fn=_my_loss)",
+    "The graded categorical_log_prob forgets its normalizer; the run trains with correct "
+    "hand-written pieces.",
+    answers={"categorical_log_prob": UNNORMALIZED_LOG_PROB},
+    body="return _train(config, log_prob_fn=_my_log_prob, policy_loss_fn=_my_loss)",
 )
 outputs_unused = _notebook(
     "outputs_unused",
-    "Calls the graded (off-by-one) returns_to_go every iteration, but trains on a correct copy's "
-    "output.",
-    answers={"returns_to_go": OFF_BY_ONE_RETURNS},
+    "Calls the graded (unnormalized) categorical_log_prob every iteration, but trains on a "
+    "correct copy's output.",
+    answers={"categorical_log_prob": UNNORMALIZED_LOG_PROB},
     body="""
-    def both(rewards, dones, gamma):
-        pieces["returns_fn"](rewards, dones, gamma)
-        return _my_returns(rewards, dones, gamma)
+    def both(logits, actions):
+        pieces["log_prob_fn"](logits, actions)
+        return _my_log_prob(logits, actions)
 
-    return _train(config, returns_fn=both, policy_loss_fn=pieces["policy_loss_fn"])
+    return _train(config, log_prob_fn=both, policy_loss_fn=pieces["policy_loss_fn"])
     """,
+)
+library_log_prob = _notebook(
+    "library_log_prob",
+    "Trains with the policy's own log-probabilities (no log_prob_fn) and the student's loss: "
+    "the run never calls the student's categorical_log_prob.",
+    body="return _train(config, policy_loss_fn=pieces['policy_loss_fn'])",
 )
 other_algorithm = _notebook(
     "other_algorithm",
@@ -194,6 +258,7 @@ ROUTES = [
     seed_fixed_other,
     hand_written_pieces,
     outputs_unused,
+    library_log_prob,
     other_algorithm,
     tuned_hyperparameters,
     bigger_budget,
@@ -202,11 +267,22 @@ ROUTES = [
 
 
 MUTANTS = {
-    "grade_returns_to_go": [
-        gamma_t_applied_twice,
-        no_done_mask,
-        forward_in_time,
-        excludes_current_reward,
+    "grade_categorical_log_prob": [
+        log_of_softmax,
+        unshifted_normalizer,
+        normalized_over_the_batch,
+        unnormalized_logit,
+        probability_not_log,
+        through_numpy,
+    ],
+    "grade_gaussian_log_prob": [
+        log_std_used_as_std,
+        std_used_as_variance,
+        mean_over_dimensions,
+        no_normalization_constant,
+        constant_counted_once,
+        no_log_std_term,
+        per_dimension,
     ],
     "grade_reinforce_loss": [wrong_sign, sum_not_mean, probabilities_not_log],
     "grade_train_reinforce": [run_with_wrong_sign, run_too_short, run_without_learning, *ROUTES],
