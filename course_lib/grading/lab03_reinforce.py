@@ -12,7 +12,8 @@ Graded functions (their names in the lab notebook):
   ``(N, d)`` under the diagonal Gaussian with mean ``(N, d)`` and log standard deviation ``(d,)``
   (the policies' state-independent one) or ``(N, d)``: summed over the ``d`` dimensions,
   normalization included; its gradients with respect to ``mean`` and ``log_std`` are checked.
-- ``reinforce_loss(log_probs, weights) -> scalar tensor``: ``-mean(log_probs * weights)``.
+- ``reinforce_loss(log_probs, weights) -> scalar tensor``: a loss whose gradient is minus the
+  REINFORCE estimate averaged over the batch (no gradient through ``weights``).
 - ``train_reinforce(seed) -> TrainResult``: the lab's (given) call of the library's trainer with
   the student's ``categorical_log_prob`` (``log_prob_fn``: the gradient of the loss flows through
   it) and ``reinforce_loss`` plugged in; the rewards-to-go are the library's (lab 1 grades them).
@@ -26,16 +27,16 @@ Neither lab nor lecture gives the two log-likelihoods as formulas (lectures 3 an
 policies: a softmax over logits, a diagonal Gaussian with a learned log standard deviation): the
 student derives them. Off limits (own-work rule): ``torch.distributions``' categorical and normal
 families, ``torch.nn.functional.cross_entropy`` and ``gaussian_nll_loss``, ``scipy.stats``' normal
-densities, and the library's ``ActorCritic.log_prob_entropy``; torch's elementary operations
-(``logsumexp``, ``log_softmax``, ``gather``) are the student's to use.
+densities, and the library's ``ActorCritic.log_prob_entropy``; torch's elementary tensor
+operations are the student's to use.
 
 Tolerances of the log-likelihood checks, values and gradients alike (what a correct
 implementation in the inputs' dtype always meets; the reference computes in the same dtype):
 float64 inputs ``rtol 1e-7, atol 1e-9``; float32 inputs ``rtol 1e-5, atol 1e-5 * max(1, s)``,
 ``s`` the largest input magnitude. The float32 ``atol`` grows with the inputs because a
-log-probability near 0 is a difference of numbers of order ``s`` (the largest logit and the
-log-sum-exp): with logits of order 1e3 each carries a rounding of up to 6e-5 (float32's spacing
-at 1e3), and two correct formulations differ by that much. Every mistake the mutants make is
+log-probability near 0 is computed from numbers of order ``s``: with logits of order 1e3 each
+carries a rounding of up to 6e-5 (float32's spacing at 1e3), and two correct formulations differ
+by that much. Every mistake the mutants make is
 off by orders of magnitude more (or is infinite, NaN, or of the wrong shape).
 
 The references and hidden checks are in ``graders/lab03_reinforce.py`` (instructor edition).

@@ -258,7 +258,6 @@ ROUTES = [
     seed_fixed_other,
     hand_written_pieces,
     outputs_unused,
-    library_log_prob,
     other_algorithm,
     tuned_hyperparameters,
     bigger_budget,
@@ -285,5 +284,11 @@ MUTANTS = {
         per_dimension,
     ],
     "grade_reinforce_loss": [wrong_sign, sum_not_mean, probabilities_not_log],
-    "grade_train_reinforce": [run_with_wrong_sign, run_too_short, run_without_learning, *ROUTES],
+    "grade_train_reinforce": [
+        run_with_wrong_sign,
+        run_too_short,
+        run_without_learning,
+        library_log_prob,  # lab 3's own route (ROUTES holds those every training lab shares)
+        *ROUTES,
+    ],
 }
