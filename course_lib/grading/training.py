@@ -11,20 +11,20 @@ other hyperparameters, or several runs of which one is returned.
 How the route is checked (:class:`TrainingRoute` says what the given function does):
 
 1. **The student's functions** are the ones the training function finds by their names in its
-   module, the notebook (``train_reinforce.__globals__["returns_to_go"]``), which is where the given
+   module, the notebook (``train_reinforce.__globals__["categorical_log_prob"]``), which is where the given
    cell looks them up. While the graded run lasts, each is replaced there by a recorder that calls
    it, counts its calls and keeps a copy of the inputs of the first ones (calls the trainer makes:
    a call from one of the student's functions to another is not counted); the names are put back
    afterwards.
 2. Each function must have been called; the run returned must have been made with the lab's
    configuration at the asked seed (``result.config``; every field but ``log_dir``); the function
-   the trainer calls once per iteration (returns or advantages) must have been called once per
-   iteration of the returned run (more calls: more than one run).
+   the trainer calls once per iteration (log-probabilities or advantages) must have been called
+   once per iteration of the returned run (more calls: more than one run).
 3. **Replay**: the course trainer runs the lab's configuration at the asked seed with the student's
    functions for the first ``replayed_iterations`` iterations (and the next rollout), and every
    call it makes must be the recorded one, same function, same inputs. The inputs of a call carry
-   the outputs of the calls before it (the weights a loss gets are made from the returns; the
-   next rollout comes from the policy the loss updated), so the replay shows that the student's
+   the outputs of the calls before it (the log-probabilities or weights a loss gets come from
+   the student's other function; the next rollout comes from the policy the loss updated), so the replay shows that the student's
    outputs were used, not only that the functions were called.
 4. **Probe**: the training function is called with another seed (fixed in the public check, drawn
    from the grading seed in the hidden one) and stopped at the start of its second iteration; the
