@@ -99,7 +99,10 @@ def tolerance(dtype, *arrays: np.ndarray) -> dict:
 
 
 def _as_tensor(value: np.ndarray, grad: bool) -> torch.Tensor:
-    t = torch.from_numpy(np.array(value))
+    value = np.array(value)
+    if value.dtype.kind in "iu":  # actions: int64, as the trainer passes them (whatever the OS)
+        value = value.astype(np.int64)
+    t = torch.from_numpy(value)
     return t.requires_grad_(True) if grad else t
 
 
