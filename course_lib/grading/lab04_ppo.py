@@ -1,4 +1,5 @@
-"""Public checks of lab 4: GAE, advantage normalization, PPO's losses, and a PPO run that solves CartPole.
+"""Public checks of lab 4: GAE, advantage normalization, PPO's losses, a PPO run that solves
+CartPole, and the PPO doctor (diagnose broken runs from their metrics, repair one).
 
 Graded functions (their names in the lab notebook):
 
@@ -12,18 +13,41 @@ Graded functions (their names in the lab notebook):
   asked for, the student's four functions called and their outputs used (the first iterations
   replayed), one run, and another seed honoured (a probe). A run that ignores the seed, or trains
   with other functions or settings, earns nothing.
+- ``diagnosis() -> {run: setting}``: for each of the doctor's runs ``A``-``F``
+  (:mod:`course_lib.rl.doctor`: the lab's configuration with one setting wrong, only their
+  metrics published), the broken setting, one of ``doctor.SETTINGS``. The public check (1 point)
+  validates the form only; the hidden checks (half a point per run, 3 points) compare with the
+  answer key, which only the instructor's ``graders/lab04_ppo.py`` holds (as digests). Nothing
+  is random: no check can reject a right answer. Guessing earns the form point and, per run, half
+  a point with probability 1/5 (five settings): 0.6 of the 3 hidden points on average, all 3 with
+  probability 5^-6 = 6.4e-5.
+- ``fixed_config() -> TrainConfig``: the doctor's patient (a published configuration, not the
+  lab's, with one setting wrong) with exactly one *training* setting changed (not the budget,
+  the seed or the evaluation: :data:`NOT_A_FIX`); the library's PPO trains it and must solve
+  CartPole as in part 5 (the trainer's evaluation reaches 475, then 20 fresh deterministic
+  episodes average at least 450), at seed 0 in the public check, at seeds 1 and 2 in a hidden
+  one, which also requires, as another hidden check does alone, that the changed setting is the
+  broken one (a change elsewhere that compensates is not a repair: raising the learning rate or
+  setting ``gae_lambda=1`` makes the patient train at seed 0 with its fault left in place).
+  Calibration: the training is deterministic for a seed on a given machine, so the reference fix
+  passes or fails these seeds for certain; measured (Dec 2026, this machine): the reference fix
+  solves at every seed 0-19, in 13-23k env steps and 1.4-3.3 s of CPU, fresh 20-episode means
+  478-500 (the 450 bar is below the lowest). Other values of the repaired setting were measured
+  too (``benchmarks/lab04_doctor_runs.py``'s docstring).
 
 The references and hidden checks are in ``graders/lab04_ppo.py`` (instructor edition).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
 from course_lib.grading.checks import CheckFailed, Grader, assert_close, fresh_rng
-from course_lib.grading.training import TrainingRoute, check_training
-from course_lib.rl import presets
+from course_lib.grading.training import TrainingRoute, check_cartpole_run, check_training
+from course_lib.rl import TrainConfig, doctor, presets, train
 
 ENV_ID = "course/CartPole-v1"
 SOLVED = 475.0
@@ -223,3 +247,102 @@ grade_train_ppo = Grader(
 @grade_train_ppo.check(points=2, time_limit=120)
 def solves_cartpole_seed_0(student):
     _check_run(student, seed=0, eval_seed=1_000)
+
+
+# ----------------------------------------------------------------------------------------------
+# diagnosis: which setting is broken in each of the doctor's runs
+
+
+def diagnosis_of(student) -> dict[str, str]:
+    """``student()``, checked for form: a dict run -> one of ``doctor.SETTINGS``, for every run."""
+    answer = student()
+    if not isinstance(answer, dict):
+        raise CheckFailed(
+            f"diagnosis() must return a dict run -> setting, got {type(answer).__name__}"
+        )
+    keys = {str(k) for k in answer}
+    missing = [r for r in doctor.BROKEN_RUNS if r not in answer]
+    unknown = sorted(keys - set(doctor.BROKEN_RUNS))
+    if missing or unknown:
+        raise CheckFailed(
+            f"diagnosis() must name one setting for each run {', '.join(doctor.BROKEN_RUNS)}"
+            + (f"; missing {missing}" if missing else "")
+            + (f"; unknown runs {unknown}" if unknown else "")
+        )
+    for run in doctor.BROKEN_RUNS:
+        if not isinstance(answer[run], str) or answer[run] not in doctor.SETTINGS:
+            raise CheckFailed(
+                f"run {run}: {answer[run]!r} is not one of the settings {list(doctor.SETTINGS)}"
+            )
+    return {run: answer[run] for run in doctor.BROKEN_RUNS}
+
+
+grade_diagnosis = Grader("diagnosis", lab=LAB, hidden_points=3)
+
+
+@grade_diagnosis.check(points=1)
+def one_named_setting_per_run(student):
+    diagnosis_of(student)
+
+
+# ----------------------------------------------------------------------------------------------
+# fixed_config: the patient's configuration with its broken setting repaired
+
+#: fields a fix may not change: what is trained on, for how long, how it is judged, the seed
+NOT_A_FIX = (
+    "algo", "env_id", "env_kwargs", "seed", "total_timesteps", "total_episodes", "eval_every",
+    "eval_episodes", "eval_trigger", "trigger_episodes", "eval_seed", "solved_threshold",
+    "solved_length", "keep_best", "keep_best_within", "log_dir",
+)  # fmt: skip
+#: the training seeds of the fix's checks (public; hidden) and the fresh evaluations' seeds
+FIX_SEEDS = (0, (1, 2))
+FIX_EVAL_SEED = 5_000
+
+
+def changed_setting(student) -> tuple[TrainConfig, str]:
+    """``(config, the one field it changes)`` of ``student()``, against the patient's config."""
+    config = student()
+    if not isinstance(config, TrainConfig):
+        raise CheckFailed(
+            f"fixed_config() must return a TrainConfig, got {type(config).__name__} "
+            "(start from patient.config.replace(...))"
+        )
+    base = doctor.patient_config()
+    changed = [
+        f.name
+        for f in dataclasses.fields(TrainConfig)
+        if f.name not in ("seed", "log_dir") and getattr(config, f.name) != getattr(base, f.name)
+    ]
+    if not changed:
+        raise CheckFailed("fixed_config() returns the patient's configuration unchanged")
+    if len(changed) > 1:
+        raise CheckFailed(f"fixed_config() changes {changed}: change one setting only")
+    if changed[0] in NOT_A_FIX:
+        raise CheckFailed(
+            f"fixed_config() changes {changed[0]}: that is the task, the budget or how the run "
+            "is judged, not a training setting"
+        )
+    return config, changed[0]
+
+
+def train_fixed(config: TrainConfig, seed: int, eval_seed: int) -> None:
+    """Train ``config`` at ``seed`` with the library's PPO; fail unless it solves CartPole."""
+    result = train(config.replace(seed=seed, log_dir=None), show_progress=False)
+    check_cartpole_run(
+        result,
+        algorithm="PPO with your fix",
+        function="fixed_config",
+        seed=seed,
+        eval_seed=eval_seed,
+        env_id=ENV_ID,
+        solved=SOLVED,
+    )
+
+
+grade_fixed_config = Grader("fixed_config", outcome=True, lab=LAB, hidden_points=2)
+
+
+@grade_fixed_config.check(points=1, time_limit=120)
+def one_setting_changed_and_it_trains_at_seed_0(student):
+    config, _ = changed_setting(student)
+    train_fixed(config, FIX_SEEDS[0], FIX_EVAL_SEED)

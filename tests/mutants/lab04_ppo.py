@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from course_lib.rl import clipped_surrogate_loss, gae
+from course_lib.rl import clipped_surrogate_loss, doctor, gae, presets
 from tests.mutants import training_route_mutants
 
 
@@ -256,6 +256,80 @@ ROUTES = [
 ]
 
 
+# ----------------------------------------------------------------------------------------------
+# The doctor: diagnoses that read one metric instead of the whole chart, and fixes that do not
+# repair the broken setting
+
+
+def _key() -> dict:
+    from graders.lab04_ppo import reference_diagnosis
+
+    return reference_diagnosis()
+
+
+def _run_where(setting: str, nth: int = 0) -> str:
+    return [run for run, s in _key().items() if s == setting][nth]
+
+
+def everything_is_the_learning_rate():
+    """Blames the learning rate for every run (the first suspect, whatever the chart says)."""
+    return dict.fromkeys(doctor.BROKEN_RUNS, "learning_rate")
+
+
+def clip_fraction_read_as_a_big_step():
+    """Reads a high clip_fraction as a too-large step and ignores the tiny approx_kl beside it:
+    the clip-range run diagnosed as the learning rate."""
+    return {**_key(), _run_where("clip_range"): "learning_rate"}
+
+
+def entropy_alone():
+    """Reads the entropy pinned at its maximum as the entropy bonus, without looking at the
+    critic: the frozen run (learning rate too small, critic frozen too) blamed on ent_coef."""
+    small_lr = min(
+        (r for r, s in _key().items() if s == "learning_rate"),
+        key=lambda r: doctor.load_runs()[r]["train/approx_kl"][1][0],
+    )
+    return {**_key(), small_lr: "ent_coef"}
+
+
+def tiny_value_loss_is_a_healthy_critic():
+    """Takes the value loss of 1e-4 for a critic that fits well, and blames the critic's run on
+    gamma instead (the gamma and vf_coef runs swapped)."""
+    return {**_key(), _run_where("gamma"): "vf_coef", _run_where("vf_coef"): "gamma"}
+
+
+def patient_unchanged():
+    """Hands back the patient's configuration as it is."""
+    return doctor.patient_config()
+
+
+def the_lab_configuration():
+    """Hands back part 5's working configuration instead of repairing the patient's."""
+    return presets.cartpole_ppo("course/CartPole-v1")
+
+
+def compensates_with_the_learning_rate():
+    """Changes the learning rate, not the broken setting (a change that does not repair it)."""
+    return doctor.patient_config().replace(learning_rate=5e-3)
+
+
+def compensates_with_lambda():
+    """Sets gae_lambda to 1 (Monte-Carlo advantages need no critic), leaving the critic broken."""
+    return doctor.patient_config().replace(gae_lambda=1.0)
+
+
+def repairs_and_retunes():
+    """Repairs the broken setting and also changes the learning rate: two settings changed."""
+    from graders.lab04_ppo import reference_fixed_config
+
+    return reference_fixed_config().replace(learning_rate=1e-3)
+
+
+def longer_budget():
+    """Gives the patient a bigger budget instead of a repair."""
+    return doctor.patient_config().replace(total_timesteps=300_000)
+
+
 MUTANTS = {
     "grade_gae": [
         no_bootstrap_on_truncation,
@@ -272,4 +346,18 @@ MUTANTS = {
     ],
     "grade_value_loss": [absolute_error, summed_squares, no_square],
     "grade_train_ppo": [run_with_wrong_sign, run_too_short, run_without_learning, *ROUTES],
+    "grade_diagnosis": [
+        everything_is_the_learning_rate,
+        clip_fraction_read_as_a_big_step,
+        entropy_alone,
+        tiny_value_loss_is_a_healthy_critic,
+    ],
+    "grade_fixed_config": [
+        patient_unchanged,
+        the_lab_configuration,
+        compensates_with_the_learning_rate,
+        compensates_with_lambda,
+        repairs_and_retunes,
+        longer_budget,
+    ],
 }
