@@ -29,6 +29,15 @@ sweep, the runs' own seeds below are others):
   improves somewhat (return 90-160: normalized advantages of an untrained critic are
   returns-to-go in disguise);
 - gamma 0.1: value loss ~2e-4 from the start (targets ~1.1, easy to fit), the return stays low.
+
+The patient (vf_coef 0 on :data:`PATIENT_BASE`) measured at seeds 0, 1, 2: not solved within its
+1e5 steps, fresh 20-episode means 148, 393, 208, explained variance ~0 throughout. Repaired
+(vf_coef 0.5, the reference fix) it solves at every seed 0-59 in 13-29k env steps, 1.2-3.4 s of
+CPU each, fresh 20-episode means (eval seed 5000 + seed) 478-500 but one of 433 (seed 17: the
+fix check's fresh bar is therefore 250, not part 5's 450); vf_coef 0.1, 0.25, 1 and 2
+each solve at the checks' seeds 0, 1 and 2 (fresh means 499-500). Two changes *elsewhere* also
+make it train at seed 0 (learning rate 5e-3; gae_lambda 1), which is why the hidden checks
+require the broken setting itself (``tests/mutants/lab04_ppo.py``).
 """
 
 from __future__ import annotations

@@ -24,16 +24,20 @@ Graded functions (their names in the lab notebook):
 - ``fixed_config() -> TrainConfig``: the doctor's patient (a published configuration, not the
   lab's, with one setting wrong) with exactly one *training* setting changed (not the budget,
   the seed or the evaluation: :data:`NOT_A_FIX`); the library's PPO trains it and must solve
-  CartPole as in part 5 (the trainer's evaluation reaches 475, then 20 fresh deterministic
-  episodes average at least 450), at seed 0 in the public check, at seeds 1 and 2 in a hidden
-  one, which also requires, as another hidden check does alone, that the changed setting is the
-  broken one (a change elsewhere that compensates is not a repair: raising the learning rate or
-  setting ``gae_lambda=1`` makes the patient train at seed 0 with its fault left in place).
-  Calibration: the training is deterministic for a seed on a given machine, so the reference fix
-  passes or fails these seeds for certain; measured (Dec 2026, this machine): the reference fix
-  solves at every seed 0-19, in 13-23k env steps and 1.4-3.3 s of CPU, fresh 20-episode means
-  478-500 (the 450 bar is below the lowest). Other values of the repaired setting were measured
-  too (``benchmarks/lab04_doctor_runs.py``'s docstring).
+  CartPole within the patient's budget (the trainer's own evaluation reaches 475, as in part 5;
+  then 20 fresh deterministic episodes must average at least :data:`FIX_MIN_SCORE`, 250), at
+  seed 0 in the public check, at seeds 1 and 2 in a hidden one, which also requires, as another
+  hidden check does alone, that the changed setting is the broken one (a change elsewhere that
+  compensates is not a repair: raising the learning rate or setting ``gae_lambda=1`` makes the
+  patient train at seed 0 with its fault left in place).
+  Calibration: training is deterministic for a seed on a given machine, so the reference fix
+  passes these three seeds every time. What a correct fix with another value risks was
+  measured (Dec 2026, this machine) on the reference fix at seeds 0-59: all 60 solved, in
+  13-29k of the 100k env steps (1.2-3.4 s of CPU each), fresh 20-episode means 478-500 except
+  one of 433 (seed 17): below part 5's bar of 450, which is why this check's bar is 250. 0 of 60
+  below 250 bounds the per-seed failure rate by 5% only (95%, rule of three); the margin (the
+  lowest mean is 183 above the bar, the budget 3.4 times the slowest solve) is the argument,
+  not the count. vf_coef 0.1, 0.25, 1 and 2 solve at seeds 0-2 too (fresh means 499-500).
 
 The references and hidden checks are in ``graders/lab04_ppo.py`` (instructor edition).
 """
@@ -297,6 +301,8 @@ NOT_A_FIX = (
 #: the training seeds of the fix's checks (public; hidden) and the fresh evaluations' seeds
 FIX_SEEDS = (0, (1, 2))
 FIX_EVAL_SEED = 5_000
+#: the fresh evaluation's bar after the trainer's own evaluation reached SOLVED (see the docstring)
+FIX_MIN_SCORE = 250.0
 
 
 def changed_setting(student) -> tuple[TrainConfig, str]:
@@ -336,6 +342,7 @@ def train_fixed(config: TrainConfig, seed: int, eval_seed: int) -> None:
         eval_seed=eval_seed,
         env_id=ENV_ID,
         solved=SOLVED,
+        min_score=FIX_MIN_SCORE,
     )
 
 
