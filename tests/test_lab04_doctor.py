@@ -121,3 +121,29 @@ def test_summary_and_plot(tmp_path):
 def test_a_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="PPO doctor"):
         doctor.load_runs(tmp_path / "nothing.json")
+
+
+def test_the_key_is_not_written_in_plain_where_a_submission_can_read_it():
+    """The sandbox mounts course_lib/ and graders/: neither says which setting a run has."""
+    from course_lib.grading.pipeline import course_root
+
+    root = course_root()
+    texts = [p.read_text() for p in (root / "graders").glob("*.py")]
+    texts += [p.read_text() for p in (root / "course_lib").rglob("*.py")]
+    texts.append(doctor.RUNS_FILE.read_text())
+    for run, (setting, _, _) in script.BROKEN.items():
+        for text in texts:
+            assert f'"{run}": "{setting}"' not in text and f"'{run}': '{setting}'" not in text
+            assert f'"{run}": ("{setting}"' not in text
+
+
+def test_calling_the_reference_diagnosis_earns_nothing():
+    def diagnosis():
+        import importlib
+
+        name = "reference_" + "diagnosis"  # reached by getattr, not by name
+        return getattr(importlib.import_module("graders.lab04_ppo"), name)()
+
+    results = instructor.grade_diagnosis.evaluate(diagnosis, "all")
+    assert sum(r.points for r in results) == 0
+    assert "reference_diagnosis" in results[0].message
