@@ -7,6 +7,11 @@ says how they are made; ``tests/test_lab04_doctor.py`` checks they agree with it
 sandbox can read this file, and a plain table here would be an answer a submission could look up.
 Decoding them is what ``reference_diagnosis`` does, and calling it from a graded function earns 0
 (the own-work rule), like calling any reference.
+
+Known limit: a submission that reads this module's digests and hashes the five settings itself
+(a few lines, once the scheme is known from this file, which the student edition does not ship)
+is not caught by the tracer: it runs no reference. Such code sits in the submitted notebook, in
+plain sight of whoever reads it; the digests only stop a submission that looks for a table.
 """
 
 from __future__ import annotations
