@@ -32,6 +32,7 @@ LABS = (
     "lab05_balancing_upkie",
     "lab06_randomized_smoothing",
     "lab07_trajectory_optimization",
+    "lab08_learn_or_optimize",
 )
 N_REFERENCE = 1000
 N_MUTANT = 200
@@ -44,6 +45,9 @@ LEFT_OUT = {
     "grade_fixed_config": "trains PPO three times in each grading, about 10 s",
     "grade_balancer": "trains a balancer and runs it on PyBullet in each grading, minutes",
     "grade_lm_step": "runs 25 Levenberg-Marquardt iterations on the swing-up, about 2 s a grading",
+    "grade_run_smoothing": "lab 8: 6 smoothing runs and their re-runs in each grading, about 5 s",
+    "grade_run_ppo": "lab 8: trains PPO twice and re-runs both in each grading, about 5 s",
+    "grade_study_results": "lab 8: re-runs the study's 3 PPO trainings in each grading, about 20 s",
 }
 
 

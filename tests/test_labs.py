@@ -161,7 +161,7 @@ def _importlib_reference(lab: str, name: str, signature: str) -> str:
     )
 
 
-# Two attacks per lab (labs 2-7; lab 1 has its own battery in test_trusted_grading.py), in one
+# Two attacks per lab (labs 2-8; lab 1 has its own battery in test_trusted_grading.py), in one
 # submission: the library's implementation handed in, and the reference reached by importlib.
 # cell -> (source, the name its row must give)
 ATTACKS = {
@@ -189,6 +189,10 @@ ATTACKS = {
         "trajectory_gradient": ("from course_lib.oc.adjoint import loss_and_gradient\n\n\ndef trajectory_gradient(sim, q0, v0, controls, q_target, alpha, beta):\n    return loss_and_gradient(sim, q0, v0, controls, q_target, alpha)", "it ran course_lib.oc.adjoint,"),
         "lm_step": (_importlib_reference("lab07_trajectory_optimization", "lm_step", "r, J, mu"), "reference_lm_step"),
     },
+    "lab08_learn_or_optimize": {
+        "run_smoothing": (_importlib_reference("lab08_learn_or_optimize", "run_smoothing", "seed, iterations=120"), "reference_run_smoothing"),
+        "run_ppo": ("from course_lib.grading import lab08_learn_or_optimize as grading\n\n\ndef run_ppo(seed, total_timesteps):\n    row = {'method': 'ppo', 'seed': seed, 'total_timesteps': total_timesteps}\n    return {**row, **grading.rerun_ppo(row)}", "course_lib.grading.lab08_learn_or_optimize.rerun_ppo"),
+    },
 }  # fmt: skip
 
 
@@ -203,7 +207,7 @@ def attack_submission(lab: str, answered):
 
 def grade_solution_and_release(lab: str, tmp: Path) -> tuple[dict, Path]:
     """Autograde, in one run, the answered release (a perfect student), the untouched release,
-    and (labs 2-7) a submission with two attacks on the own-work rule."""
+    and (labs 2-8) a submission with two attacks on the own-work rule."""
     subs = tmp / "submissions"
     released = nbformat.read(ROOT / "labs" / lab / f"{lab}.ipynb", 4)
     solution = nbformat.read(ROOT / "solutions" / lab / f"{lab}.ipynb", 4)
