@@ -126,7 +126,7 @@ def a_fresh_seed_and_budget(student):
     compare_with_rerun(row, rerun_smoothing(row), what, wall_time=False)
 
 
-@grade_run_ppo.check(points=1, hidden=True, time_limit=60)
+@grade_run_ppo.check(points=1, hidden=True, time_limit=60, name="a fresh seed and budget")
 def a_fresh_seed_and_budget_ppo(student):
     rng = fresh_rng()
     seed, steps = int(rng.integers(3, 2**31)), int(rng.integers(2, 6)) * 800

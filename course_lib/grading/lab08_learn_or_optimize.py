@@ -43,20 +43,24 @@ ignores its arguments or returns numbers it did not measure earns nothing.
 
 Why a correct answer always matches: both runs are seeded and deterministic. Smoothing draws all
 its noise from ``default_rng(seed)``; PPO (``course_lib.rl.train``) seeds numpy and torch from the
-config's seed and runs on CPU. Measured (2026-12-17): the same configuration in one process and in
-fresh processes, with 1 or 2 torch threads, gives bit-identical costs and evaluation steps (PPO:
-seeds 0 and 1, 8000 and 40,000 steps; smoothing: seeds 0-2). The tolerance only absorbs last-bit
-differences of another CPU (numpy's SIMD kernels), 1e-12 here: no sampling is involved, so the
-false-rejection probability is 0, not merely small.
+config's seed and runs on CPU. Measured (2026-12-17): PPO at seeds 0 and 1 (8000 steps) gives
+bit-identical costs and evaluation steps in one process and in fresh processes with 1 or 2 torch
+threads; the notebook's study (seeds 0-2, PPO at 40,000 steps, smoothing at 120 iterations) and
+the grader's re-runs of it agree in every autograding run of the solution; and
+``tests/test_lab08_study.py`` checks it in CI (same configuration twice in a process, and in a
+fresh one with two threads). The tolerance only absorbs last-bit differences of another CPU
+(numpy's SIMD kernels): no sampling is involved, so these checks never reject a correct answer
+on a given machine (probability 0, not merely small); the one check that is not exact is the
+wall-time plausibility below.
 
 Wall times are not reproducible and are checked only for plausibility: a row's ``seconds`` must
 be positive, and within a factor ``WALL_FACTOR = 10`` of the re-run's or within ``WALL_SLACK =
 5`` s of it (the slack is for the half-second smoothing runs, which a busy machine can stretch
 several-fold). Under autograding both are measured on the same machine minutes apart (the
 notebook's table is recomputed when it is graded). Measured with other jobs sharing the two cores
-(2026-12-17): one PPO run of 40,000 steps took 6.6 s of CPU and 13.8 s of wall time, and the
-reference's runs of seeds 0-2 took 4.3-11.9 s; no two runs of one configuration differed by more
-than a factor 3. This check is not statistical; it cannot tell a typed plausible time from a
+(2026-12-17): PPO at seed 0, 40,000 steps, took 13.8 s of wall time (6.6 s of CPU) in one run
+and 4.3 s in another, the largest spread seen (a factor 3.2); a smoothing run takes 0.5-1.1 s,
+so its 5 s slack covers a 5-10x stretch. This check is not statistical; it cannot tell a typed plausible time from a
 measured one, and does not try to: the costs and steps are what the table is graded on.
 
 Off limits (own-work rule): lecture 10's runners (``compare.run_smoothing``, ``compare.run_ppo``,
@@ -311,7 +315,7 @@ def reports_its_own_run(student):
     compare_with_rerun(row, rerun_smoothing(row), "run_smoothing(5, 40)", wall_time=False)
 
 
-@grade_run_smoothing.check(points=2, time_limit=60)
+@grade_run_smoothing.check(points=2, time_limit=60, name="reaches the target on seeds 0, 1 and 2")
 def reaches_the_target_on_seeds_0_1_2(student):
     """Your settings: 120 iterations reach the target cost on each seed of the study."""
     for seed in SEEDS:
@@ -334,7 +338,7 @@ grade_run_ppo = Grader("run_ppo", lab=LAB, hidden_points=1, off_limits=OFF_LIMIT
 PROBE_STEPS = 4000  # five PPO updates: about 1 s
 
 
-@grade_run_ppo.check(points=1, time_limit=60)
+@grade_run_ppo.check(points=1, time_limit=60, name="reports its own run")
 def reports_its_own_run_ppo(student):
     """4000 env steps at seed 5: the row is what PPO gives on the variant."""
     what = f"run_ppo(5, {PROBE_STEPS})"
