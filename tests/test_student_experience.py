@@ -13,7 +13,7 @@ ROOT = pipeline.course_root()
 LAB1 = "lab01_returns"
 
 
-@pytest.mark.parametrize("lab", [LAB1, "lab07_trajectory_optimization"])
+@pytest.mark.parametrize("lab", [LAB1, "lab07_trajectory_optimization", "lab08_learn_or_optimize"])
 def test_run_all_reaches_every_test_cell_of_an_unanswered_lab(lab):
     """Executed as Run All does (stop at the first error), the release reaches its test cells:
     every cell that calls a student's function before it is written is tagged."""
