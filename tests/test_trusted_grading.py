@@ -412,7 +412,8 @@ def _hidden_check_bodies() -> set[str]:
         for grader in pipeline.instructor_graders(lab, ROOT).values():
             for check in grader.select("hidden"):
                 lines = inspect.getsource(check.run).splitlines()
-                start = next(i for i, line in enumerate(lines) if line.startswith("def "))
+                # a check may be defined inside a function that registers several (indented)
+                start = next(i for i, line in enumerate(lines) if line.lstrip().startswith("def "))
                 body = "\n".join(lines[start + 1 :]).strip()
                 if len(body) > 60:
                     bodies.add(body)
