@@ -400,7 +400,7 @@ def sandbox_status(
     forked = forked or calls.count("subprocess.Popen") >= 10
     if len(calls) >= limits.processes:  # a fork bomb, even when nbgrader could not finish the cell
         return "sandbox: process limit"
-    # The launcher's count of tasks alive at once (sampled each second, from outside the
+    # The launcher's count of tasks alive at once (sampled every 0.2 s, from outside the
     # sandbox): a fork bomb whose copies of the kernel kept nbgrader waiting says nothing else.
     # Two below the limit allows for tasks that ended between the fork's failure and the sample.
     peak = max(

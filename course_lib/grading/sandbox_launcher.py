@@ -206,9 +206,14 @@ def _descendants(pid: int) -> list[int]:
     return found
 
 
+# A fork bomb can fill the process limit, fail, and be shut down by nbgrader within a second: a
+# one-second sample missed its peak under load (CI: 45 of 64 tasks seen).
+USAGE_PERIOD_S = 0.2
+
+
 def _watch_usage(init: int, process: subprocess.Popen, cpu: list[float], tasks: list[int]) -> None:
     """Keep in ``cpu[0]`` the largest CPU time (s) of a sandbox process, and in ``tasks[0]`` the
-    most tasks (processes and threads) alive in the sandbox at once, every second until exit.
+    most tasks (processes and threads) alive in the sandbox at once, every 0.2 s until exit.
 
     The kernel's rusage does not reach this process (bwrap does not wait for the sandbox's init),
     so CPU time is read from /proc while the sandbox runs: it tells a kill by ``RLIMIT_CPU``
@@ -228,7 +233,7 @@ def _watch_usage(init: int, process: subprocess.Popen, cpu: list[float], tasks: 
             except (OSError, IndexError, ValueError):
                 continue
         tasks[0] = max(tasks[0], alive)
-        time.sleep(1.0)
+        time.sleep(USAGE_PERIOD_S)
 
 
 def _tee(pipe, head: bytearray, keep: int = 4096) -> None:
