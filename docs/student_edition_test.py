@@ -40,7 +40,8 @@ def test_a_released_lab_validates_to_zero():
     lab = ROOT / "labs" / "lab01_returns" / "lab01_returns.ipynb"
     scores = pipeline.validate(lab, timeout=120)
     assert scores and sum(s.points for s in scores) == 0
-    assert all(s.checks for s in scores), "every test cell printed its check lines"
+    # written answers (graded by a person) print nothing; every test cell prints its checks
+    assert all(s.checks for s in scores if not s.manual), "every test cell printed its check lines"
 
 
 def test_nbgrader_instructor_controls_are_off():
