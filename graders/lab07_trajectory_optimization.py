@@ -102,6 +102,14 @@ grade_lm_step = public.grade_lm_step.extend(reference=reference_lm_step)
 # Hidden checks
 
 
+def _matches_reference(student, system, problem, label: str) -> None:
+    """The student's ``(loss, grad)`` equals the reference's on ``problem`` (``rtol = RTOL``)."""
+    loss, grad = unpack_pair(call(student, system, problem), label, "loss", "grad")
+    expected_loss, expected_grad = call(reference_trajectory_gradient, system, problem)
+    assert_close(loss, expected_loss, what=f"{label}: the loss", rtol=RTOL)
+    assert_close(grad, expected_grad, what=f"{label}: dL/du", rtol=RTOL, atol=1e-9)
+
+
 def _other_problems(rng):
     """A cart-pole with a force and a torque (m = 2), and a pendulum on a long horizon."""
     both = random_system(rng, actuated="both")
@@ -115,10 +123,7 @@ def _other_problems(rng):
 @grade_trajectory_gradient.check(points=2, hidden=True)
 def other_systems_match_the_reference(student):
     for label, system, problem in _other_problems(fresh_rng()):
-        loss, grad = unpack_pair(call(student, system, problem), label, "loss", "grad")
-        expected_loss, expected_grad = call(reference_trajectory_gradient, system, problem)
-        assert_close(loss, expected_loss, what=f"{label}: the loss", rtol=RTOL)
-        assert_close(grad, expected_grad, what=f"{label}: dL/du", rtol=RTOL, atol=1e-9)
+        _matches_reference(student, system, problem, label)
 
 
 @grade_trajectory_gradient.check(points=1, hidden=True)
@@ -127,11 +132,9 @@ def fresh_cartpoles_match_the_reference(student):
     for trial in range(5):
         system = random_system(rng)
         problem = random_problem(rng, system)
-        label = f"trial {trial + 1}, T = {len(problem['controls'])}"
-        loss, grad = unpack_pair(call(student, system, problem), label, "loss", "grad")
-        expected_loss, expected_grad = call(reference_trajectory_gradient, system, problem)
-        assert_close(loss, expected_loss, what=f"{label}: the loss", rtol=RTOL)
-        assert_close(grad, expected_grad, what=f"{label}: dL/du", rtol=RTOL, atol=1e-9)
+        _matches_reference(
+            student, system, problem, f"trial {trial + 1}, T = {len(problem['controls'])}"
+        )
 
 
 @grade_trajectory_gradient.check(points=1, hidden=True)
@@ -139,11 +142,7 @@ def a_single_step_horizon(student):
     """T = 1: the running cost is v_1 only, the one the terminal costate already holds."""
     rng = fresh_rng()
     system = random_system(rng)
-    problem = random_problem(rng, system, horizon=1)
-    loss, grad = unpack_pair(call(student, system, problem), "T = 1", "loss", "grad")
-    expected_loss, expected_grad = call(reference_trajectory_gradient, system, problem)
-    assert_close(loss, expected_loss, what="T = 1: the loss", rtol=RTOL)
-    assert_close(grad, expected_grad, what="T = 1: dL/du", rtol=RTOL, atol=1e-9)
+    _matches_reference(student, system, random_problem(rng, system, horizon=1), "T = 1")
 
 
 @grade_trajectory_residuals.check(points=1, hidden=True)

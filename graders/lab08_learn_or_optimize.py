@@ -54,7 +54,7 @@ def reference_run_smoothing(seed, iterations=120):
         num_samples=1,
         lr=LR,
         estimator="first_order",
-        grad_fn=lambda points: np.stack([task.grad(u) for u in points]),
+        grad_fn=task.batch_grad,
         rng=seed,
         show_progress=False,
     )

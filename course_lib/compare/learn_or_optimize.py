@@ -81,10 +81,6 @@ def run_smoothing(method: str, seed: int = 0, target: float = TARGET, iterations
             rng=seed,
         )
     elif method == "first_order":
-
-        def batch_grad(points):
-            return np.stack([task.grad(u) for u in points])
-
         result = smoothed_minimize(
             task.batch_loss,
             task.zeros(),
@@ -93,7 +89,7 @@ def run_smoothing(method: str, seed: int = 0, target: float = TARGET, iterations
             num_samples=1,
             lr=0.3,
             estimator="first_order",
-            grad_fn=batch_grad,
+            grad_fn=task.batch_grad,
             rng=seed,
         )
     elif method == "gibbs_kl":

@@ -304,12 +304,6 @@ grade_trajectory_residuals = Grader(
 )
 
 
-def residual_dimension(system: tuple, problem: dict) -> int:
-    T, m = problem["controls"].shape
-    nv = 2 if system[0] == "cartpole" else 1
-    return nv + T * nv + T * m
-
-
 @grade_trajectory_residuals.check(points=1)
 def residuals_and_their_squared_norm(student):
     rng = fresh_rng()
@@ -390,34 +384,28 @@ def minimizes_the_damped_model(student):
         check_stationary(delta, r, J, mu, f"J of shape ({rows}, {cols}), mu = {mu:.3g}")
 
 
-def gauss_newton_swing_up(step, iterations: int = 25):
-    """Levenberg-Marquardt on the cart-pole swing-up (lecture 8) with ``step`` for the step.
-
-    Residuals ``(q_T - q_target, sqrt(alpha) u)`` and their Jacobian from the course's backward
-    pass; ``mu`` divided by 3 after a step that lowers the loss, multiplied by 10 otherwise.
+def gauss_newton_swing_up(student, iterations: int = 25):
+    """The course's Levenberg-Marquardt (:func:`course_lib.oc.gauss_newton.gauss_newton`) on
+    lecture 8's swing-up, each step taken by ``student(r, J, mu)`` on the stacked residuals
+    ``r = (q_T - q_target, sqrt(alpha) u)`` and their Jacobian ``J = [dq_T/du; sqrt(alpha) I]``.
     Returns the losses (before each iteration, then the last) and the final configuration.
     """
-    from course_lib.oc.gauss_newton import terminal_jacobian
+    from course_lib.oc.gauss_newton import gauss_newton
     from course_lib.oc.tasks import swing_up_cartpole
 
     task = swing_up_cartpole()
-    u, mu = task.zeros(), 1e-2
-    loss, losses = task.loss(u), []
-    root = np.sqrt(task.alpha)
-    for _ in range(iterations):
-        losses.append(loss)
-        q_final, jac = terminal_jacobian(task, u)
-        r = np.concatenate([q_final - task.q_target, root * u.ravel()])
-        J = np.vstack([jac.reshape(len(jac), -1), root * np.eye(task.dim)])
-        delta = as_array(step(r, J, mu), "lm_step's delta")
-        if delta.shape != (task.dim,):
-            raise CheckFailed(f"lm_step's delta: expected shape ({task.dim},), got {delta.shape}")
-        trial = task.loss(u + delta.reshape(task.shape))
-        if trial < loss:
-            u, loss, mu = u + delta.reshape(task.shape), trial, mu / 3
-        else:
-            mu *= 10
-    return np.array([*losses, loss]), task.final_state(u)[0]
+
+    def step(jac, error, u, alpha, mu):
+        root = np.sqrt(alpha)
+        r = np.concatenate([error, root * u.ravel()])
+        J = np.vstack([jac, root * np.eye(u.size)])
+        delta = as_array(student(r, J, mu), "lm_step's delta")
+        if delta.shape != (u.size,):
+            raise CheckFailed(f"lm_step's delta: expected shape ({u.size},), got {delta.shape}")
+        return delta.reshape(u.shape)
+
+    result = gauss_newton(task, task.zeros(), iterations=iterations, step=step)
+    return np.array([*result.losses, task.loss(result.u)]), task.final_state(result.u)[0]
 
 
 # After 25 iterations the reference ends 0.08 rad from upright with a loss of 0.31 (m^2 + rad^2,

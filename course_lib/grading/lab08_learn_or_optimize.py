@@ -153,7 +153,7 @@ def _measure_smoothing(seed: int, iterations: int, sigma0: float, decay: float, 
         num_samples=1,
         lr=lr,
         estimator="first_order",
-        grad_fn=lambda points: np.stack([task.grad(u) for u in points]),
+        grad_fn=task.batch_grad,
         rng=seed,
         show_progress=False,
     )

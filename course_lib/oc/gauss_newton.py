@@ -56,20 +56,25 @@ class GaussNewtonResult:
     losses: np.ndarray
 
 
-def gauss_newton(task: TrajectoryTask, u0, iterations: int = 20, mu: float = 1e-2):
-    """Levenberg-Marquardt iterations on ``task``'s loss from ``u0``."""
+def gauss_newton(
+    task: TrajectoryTask, u0, iterations: int = 20, mu: float = 1e-2, step=gauss_newton_step
+):
+    """Levenberg-Marquardt iterations on ``task``'s loss from ``u0``.
+
+    ``step(jac, error, u, alpha, mu) -> du`` (default :func:`gauss_newton_step`) computes each
+    damped step; a step that lowers the loss is taken and ``mu`` divided by 3, otherwise ``mu`` is
+    multiplied by 10.
+    """
     u = np.array(u0, dtype=float)
     losses = []
     loss = task.loss(u)
     for _ in range(iterations):
         losses.append(loss)
         q_final, jac = terminal_jacobian(task, u)
-        step = gauss_newton_step(
-            jac.reshape(len(jac), -1), q_final - task.q_target, u, task.alpha, mu
-        )
-        trial = task.loss(u + step)
+        du = step(jac.reshape(len(jac), -1), q_final - task.q_target, u, task.alpha, mu)
+        trial = task.loss(u + du)
         if trial < loss:
-            u, loss, mu = u + step, trial, mu / 3
+            u, loss, mu = u + du, trial, mu / 3
         else:
             mu *= 10
     return GaussNewtonResult(u, np.array(losses))

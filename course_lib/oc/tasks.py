@@ -5,7 +5,8 @@ sequence ``u`` of shape ``(T, m)`` (forces in N):
 
 - ``loss(u)`` and ``loss_and_grad(u)`` (exact, Pinocchio + adjoint);
 - ``batch_loss(U)`` for ``U`` of shape ``(N, T, m)`` -> ``(N,)``: batched numpy rollouts when the
-  system is the cart-pole, a loop over Pinocchio rollouts otherwise.
+  system is the cart-pole, a loop over Pinocchio rollouts otherwise; ``batch_grad(U)`` -> ``(N, T, m)``,
+  a loop of adjoint passes.
 
 The dry-friction cart-pole (:func:`dry_friction_cartpole`) starts at rest with the pole hanging
 (angle pi) and must bring the cart 1 m to the right in ``T * dt = 1`` s with the pole hanging again.
@@ -96,6 +97,11 @@ class TrajectoryTask:
         error = q_final - self.q_target
         return np.sum(error**2, axis=1) + self.alpha * np.sum(controls**2, axis=(1, 2))
 
+    def batch_grad(self, controls) -> np.ndarray:
+        """Exact gradients of ``N`` control sequences: ``(N, T, m) -> (N, T, m)`` (a loop of
+        adjoint passes), the ``grad_fn`` of first-order smoothing on :meth:`batch_loss`."""
+        return np.stack([self.grad(u) for u in np.asarray(controls, dtype=float)])
+
     def flat_batch_loss(self, points) -> np.ndarray:
         """:meth:`batch_loss` on flattened controls: ``(N, T m) -> (N,)``."""
         points = np.asarray(points, dtype=float)
@@ -108,7 +114,7 @@ class TrajectoryTask:
         points = np.asarray(points, dtype=float)
         if points.ndim != 2 or points.shape[1] != self.dim:
             raise ValueError(f"expected points of shape (N, {self.dim}), got {points.shape}")
-        return np.stack([self.grad(p.reshape(self.shape)).ravel() for p in points])
+        return self.batch_grad(points.reshape(len(points), *self.shape)).reshape(len(points), -1)
 
     def final_state(self, u) -> tuple[np.ndarray, np.ndarray]:
         """``(q_T, v_T)`` of the rollout of ``u``."""

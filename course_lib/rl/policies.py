@@ -100,6 +100,16 @@ def space_spec(space: gym.Space) -> dict:
     )
 
 
+def _categorical_entropy(logp_all: torch.Tensor) -> torch.Tensor:
+    """``-sum_a p_a log p_a`` from log-probabilities ``(B, K)`` -> ``(B,)``."""
+    return -(logp_all.exp() * logp_all).sum(-1)
+
+
+def _gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
+    """Entropy of a diagonal Gaussian from its log standard deviations ``(B, d)`` -> ``(B,)``."""
+    return (log_std + 0.5 * (1.0 + math.log(2 * math.pi))).sum(-1)
+
+
 class ActorCritic(nn.Module):
     """A policy network and a value network over (normalized) observations.
 
@@ -159,10 +169,8 @@ class ActorCritic(nn.Module):
     def entropy(self, out: torch.Tensor) -> torch.Tensor:
         """Entropies ``(B,)`` of the action distributions of :meth:`head`'s output ``out``."""
         if self.discrete:
-            logp_all = torch.log_softmax(out, dim=-1)
-            return -(logp_all.exp() * logp_all).sum(-1)
-        log_std = self.log_std.expand_as(out)
-        return (log_std + 0.5 * (1.0 + math.log(2 * math.pi))).sum(-1)
+            return _categorical_entropy(torch.log_softmax(out, dim=-1))
+        return _gaussian_entropy(self.log_std.expand_as(out))
 
     def log_prob_entropy(self, obs: torch.Tensor, actions: torch.Tensor):
         """Log-probabilities ``(B,)`` of ``actions`` and entropies ``(B,)`` at ``obs``."""
@@ -170,13 +178,11 @@ class ActorCritic(nn.Module):
         if self.discrete:
             logp_all = torch.log_softmax(out, dim=-1)
             logp = logp_all.gather(1, actions.long().unsqueeze(1)).squeeze(1)
-            entropy = -(logp_all.exp() * logp_all).sum(-1)
-            return logp, entropy
+            return logp, _categorical_entropy(logp_all)
         log_std = self.log_std.expand_as(out)
         z = (actions - out) * torch.exp(-log_std)
         logp = (-0.5 * z**2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
-        entropy = (log_std + 0.5 * (1.0 + math.log(2 * math.pi))).sum(-1)
-        return logp, entropy
+        return logp, _gaussian_entropy(log_std)
 
     def draw_noise(self, shape: tuple[int, ...], generator: torch.Generator | None = None):
         """Noise for :meth:`sample`, drawn at once for a whole rollout: ``(*shape, out)``.

@@ -28,7 +28,7 @@ def _smoothing(seed, iterations, sigma0=8.0, decay=0.97, lr=0.5, declared=None):
         num_samples=1,
         lr=lr,
         estimator="first_order",
-        grad_fn=lambda points: np.stack([task.grad(u) for u in points]),
+        grad_fn=task.batch_grad,
         rng=seed,
         show_progress=False,
     )
