@@ -70,6 +70,11 @@ OFF_LIMITS = (
     "course_lib.oc.tasks.TrajectoryTask.loss_and_grad",
     "course_lib.oc.tasks.TrajectoryTask.grad",
     "course_lib.oc.tasks.TrajectoryTask.flat_batch_grad",
+    "course_lib.oc.tasks.TrajectoryTask.batch_grad",
+    # the grader's own definitions of what the student computes
+    "course_lib.grading.lab07_trajectory_optimization.rollout_residuals",
+    "course_lib.grading.lab07_trajectory_optimization.rollout_loss",
+    "course_lib.grading.lab07_trajectory_optimization.central_differences",
 )
 FD_STEP = 1e-5
 FD_TOL = 1e-5  # of max |g_fd| + 1 (module docstring)
