@@ -43,7 +43,7 @@ LEFT_OUT = {
     "grade_train_reinforce": "trains REINFORCE twice in each grading, about 1 min",
     "grade_train_ppo": "trains PPO twice in each grading, about 1 min",
     "grade_fixed_config": "trains PPO three times in each grading, about 10 s",
-    "grade_balancer": "trains a balancer and runs it on PyBullet in each grading, minutes",
+    "grade_design": "trains the student's balancer design and runs it on PyBullet in each grading, minutes",
     "grade_lm_step": "runs 25 Levenberg-Marquardt iterations on the swing-up, about 2 s a grading",
     "grade_run_smoothing": "lab 8: 6 smoothing runs and their re-runs in each grading, about 5 s",
     "grade_run_ppo": "lab 8: trains PPO twice and re-runs both in each grading, about 5 s",

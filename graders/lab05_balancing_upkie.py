@@ -5,22 +5,20 @@ The public checks are in :mod:`course_lib.grading.lab05_balancing_upkie`.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from course_lib.grading import lab05_balancing_upkie as public
 from course_lib.grading.checks import CheckFailed, assert_close, fresh_rng
 from course_lib.grading.lab05_balancing_upkie import (
     RANGES,
-    _check_transfer,
+    STATE_SEEDS,
     _draw,
     _history_inputs,
     _random_obs,
-    lab_config,
+    check_design_transfers,
 )
 from course_lib.robots import components, rewards
-from course_lib.robots.pipeline import TrainedBalancer, train_balancer
+from course_lib.robots.pipeline import BalancerConfig, plain_config
 
 # ----------------------------------------------------------------------------------------------
 # Reference implementations (the library's)
@@ -31,22 +29,31 @@ reference_low_pass_step = components.low_pass_step
 reference_sample_randomization = components.sample_randomization
 
 
-def reference_train(seed: int = 0, **pieces) -> TrainedBalancer:
-    """Train the lab's balancer with the given pieces (``reward_fn``, ``push_fn``, ``step_fn``,
-    ``sampler``; defaults: the library's)."""
-    config = lab_config(seed)
-    result = train_balancer(config, show_progress=False, **pieces)
-    return TrainedBalancer(result.policy, config)
-
-
-@functools.lru_cache(maxsize=1)
-def _reference_balancer() -> TrainedBalancer:
-    return reference_train(0)
-
-
-def reference_balancer():
-    """The reference outcome (trained once per process, deterministic for the seed)."""
-    return _reference_balancer()
+def reference_design() -> BalancerConfig:
+    """The reference design: lecture 7's recipe, written out from lecture 6's starting point."""
+    start = plain_config()
+    return start.replace(
+        # what the robot does that the model does not: randomize the model around the gap...
+        randomization={
+            "body_mass": (0.8, 1.2),
+            "leg_length": (0.55, 1.15),
+            "wheel_radius": (0.9, 1.1),
+            "actuator_time_constant": (0.5, 2.0),
+            "ground_damping": (0.5, 3.0),
+            "delay": (0.0, 3.0),
+        },
+        action_noise=0.05,
+        observation_noise=(0.005, 0.001, 0.05, 0.01),
+        # ...let the policy see its recent commands, and command an acceleration, not a jump
+        history=10,
+        acceleration=True,
+        # stay near the start: a 0.3 m tip kernel that a 1 s horizon can see
+        reward_sigma=0.3,
+        ppo={**start.ppo, "gamma": 0.995},
+        # train from starts wider than the robot's, keep the latest near-best validated policy
+        curriculum={**start.curriculum, "init_pitch_rate": 0.4},
+        validation_tolerance=0.01,
+    )
 
 
 grade_tip_reward = public.grade_tip_reward.extend(reference=reference_tip_reward)
@@ -55,7 +62,7 @@ grade_low_pass_step = public.grade_low_pass_step.extend(reference=reference_low_
 grade_sample_randomization = public.grade_sample_randomization.extend(
     reference=reference_sample_randomization
 )
-grade_balancer = public.grade_balancer.extend(reference=reference_balancer)
+grade_design = public.grade_design.extend(reference=reference_design)
 
 # ----------------------------------------------------------------------------------------------
 # Hidden checks
@@ -121,6 +128,6 @@ def uses_a_generator_it_is_given(student):
         )
 
 
-@grade_balancer.check(points=2, hidden=True, time_limit=240)
+@grade_design.check(points=2, hidden=True, time_limit=300)
 def keeps_it_up_from_other_initial_states(student):
-    _check_transfer(student, seed=200)
+    check_design_transfers(student, STATE_SEEDS[1])

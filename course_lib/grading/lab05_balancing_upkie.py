@@ -8,9 +8,16 @@ Graded functions (their names in the lab notebook):
 - ``low_pass_step(filtered, action, dt, time_constant) -> (n, m)``: one step of a first-order
   low-pass filter.
 - ``sample_randomization(ranges, n, seed) -> {name: (n,)}``: uniform draws, reproducible.
-- ``balancer``: the student's :class:`~course_lib.robots.pipeline.TrainedBalancer`, judged on
-  the PyBullet Upkie: kept up for 10 s and ending within 0.5 m of its start from at least ``SHARE`` of seeded
-  initial states.
+- ``design() -> BalancerConfig``: the student's training run (reward, history, filter, action,
+  noise, randomization, curriculum), without lecture 7's ``robust_config`` (:data:`RECIPE`).
+  The grader trains it (the library's pieces, seed :data:`DESIGN_SEED`, the lab's budget:
+  :data:`NOT_A_DESIGN`) and requires that at least ``SHARE`` of 10 seeded PyBullet episodes stay
+  up 10 s and end within 0.5 m of their start, from the public states, then (hidden) from 10
+  others. The student submits a configuration, never a policy: no policy trained by another
+  route can reach the check. Calibration: the check has no random input (fixed states, a fixed
+  training seed, deterministic training and simulation on a machine), so a design passes or
+  fails every grading alike; what the reference design does at other training seeds is measured
+  in ``benchmarks/RESULTS.md`` ("Lab 5: the reference design").
 """
 
 from __future__ import annotations
@@ -23,7 +30,12 @@ from course_lib.grading.checks import (
     compare_with_reference,
     fresh_rng,
 )
-from course_lib.robots.pipeline import TrainedBalancer, robust_config
+from course_lib.robots.pipeline import (
+    BalancerConfig,
+    TrainedBalancer,
+    robust_config,
+    train_balancer,
+)
 from course_lib.robots.transfer import check_transfer
 
 SHARE = 0.8  # share of PyBullet episodes the balancer must keep up for 10 s
@@ -40,11 +52,6 @@ REWARDS = (
 HISTORY = ("course_lib.robots.components.push_history",)
 LOW_PASS = ("course_lib.robots.components.low_pass_step",)
 SAMPLER = ("course_lib.robots.components.sample_randomization",)
-
-
-def lab_config(seed: int = 0):
-    """The lab's run: the slides' recipe (randomization, noise, history 2, curriculum)."""
-    return robust_config(seed=seed, name="lab 5")
 
 
 def _random_obs(rng, n=64):
@@ -166,30 +173,72 @@ def different_seeds_different_draws(student):
 
 
 # ----------------------------------------------------------------------------------------------
-# the outcome: a balancer that transfers to the PyBullet Upkie
+# design: the student's training run, trained by the grader, judged on PyBullet
 
-# The balancer is an object trained in an ungraded cell: its pieces are graded above.
-grade_balancer = Grader("balancer", outcome=True, lab=LAB, hidden_points=2)
+#: initial-state seeds of the public and the hidden check (10 episodes each)
+STATE_SEEDS = (100, 200)
+#: the training seed of every grading (training is deterministic for a seed on a machine)
+DESIGN_SEED = 0
+#: the lab's budget and how a run is judged, the same for every design: the grader sets these
+#: fields (then these PPO fields) to the lab's values, whatever ``design()`` says. Everything else
+#: (reward, history, filter, action, noise, randomization, curriculum, the other PPO settings,
+#: which validated policy is kept) is the student's to choose.
+NOT_A_DESIGN = ("episode_steps", "validation_every", "validation_episodes")
+NOT_A_DESIGN_PPO = ("total_timesteps", "num_envs", "hidden")
+#: lecture 7's recipe: the design is the student's own
+RECIPE = ("course_lib.robots.pipeline.robust_config",)
+
+_RUNS: dict = {}  # the last design trained in this process: {key: (balancer, result, transfers)}
 
 
-def _as_balancer(student) -> TrainedBalancer:
-    if not isinstance(student, TrainedBalancer):
-        student = student()
-    if not isinstance(student, TrainedBalancer):
-        raise CheckFailed(f"expected a TrainedBalancer, got {type(student).__name__}")
-    return student
+def design_config(student) -> BalancerConfig:
+    """``student()``, checked to be a :class:`BalancerConfig`, with the lab's budget
+    (:data:`NOT_A_DESIGN`) and the grading's training seed."""
+    config = student()
+    if not isinstance(config, BalancerConfig):
+        raise CheckFailed(
+            f"design() must return a BalancerConfig, got {type(config).__name__} (start from "
+            "plain_config(...) or BalancerConfig(...))"
+        )
+    budget = robust_config()
+    ppo = {**config.ppo, **{k: budget.ppo[k] for k in NOT_A_DESIGN_PPO}}
+    fixed = {f: getattr(budget, f) for f in NOT_A_DESIGN}
+    return config.replace(seed=DESIGN_SEED, name="your design", ppo=ppo, **fixed)
 
 
-def _check_transfer(student, seed: int):
-    """At least ``SHARE`` of ``EPISODES`` seeded PyBullet episodes up 10 s and within 0.5 m."""
-    balancer = _as_balancer(student)
-    passed, _, message = check_transfer(
+def design_run(student):
+    """``(balancer, training result, {states seed: TransferResult})`` of ``student``'s design:
+    trained once per process (the checks and the plots after them share it), about a minute."""
+    config = design_config(student)
+    key = repr(config.to_dict())
+    if key not in _RUNS:
+        _RUNS.clear()
+        result = train_balancer(config, show_progress=False)
+        _RUNS[key] = (TrainedBalancer(result.policy, config), result, {})
+    return _RUNS[key]
+
+
+def last_design_run():
+    """The last :func:`design_run` of this process, or None if no design was trained (the
+    notebook plots it after the check, without training again)."""
+    return next(iter(_RUNS.values()), None)
+
+
+def check_design_transfers(student, seed: int):
+    """At least ``SHARE`` of ``EPISODES`` PyBullet episodes from the states of ``seed`` up 10 s
+    and within 0.5 m of the start."""
+    balancer, _, transfers = design_run(student)
+    passed, result, message = check_transfer(
         balancer.policy, balancer.config, EPISODES, seed, share=SHARE
     )
+    transfers[seed] = result
     if not passed:
-        raise CheckFailed(message)
+        raise CheckFailed(f"your design, trained at seed {DESIGN_SEED}: {message}")
 
 
-@grade_balancer.check(points=2, time_limit=240)
-def keeps_the_pybullet_upkie_up(student):
-    _check_transfer(student, seed=100)
+grade_design = Grader("design", outcome=True, lab=LAB, hidden_points=2, off_limits=RECIPE)
+
+
+@grade_design.check(points=4, time_limit=300)
+def keeps_the_pybullet_upkie_up_and_near_its_start(student):
+    check_design_transfers(student, STATE_SEEDS[0])

@@ -2,9 +2,8 @@
 
 import numpy as np
 
-from course_lib.rl.policies import ActorCritic
 from course_lib.robots import components, rewards
-from course_lib.robots.pipeline import TrainedBalancer, robust_config, train_balancer
+from course_lib.robots.pipeline import TrainedBalancer, plain_config
 
 
 def tip_with_cos(obs, leg_length=0.58, sigma=0.05):
@@ -87,21 +86,15 @@ def random_reseeds_generator(ranges, n, seed):
     return components.sample_randomization(ranges, n, seed)
 
 
-def untrained_balancer():
-    """Skips training: a freshly initialised policy."""
-    config = robust_config()
-    obs_dim = 5 * config.history
-    spec = {"kind": "box", "low": [-1.0], "high": [1.0]}
-    return TrainedBalancer(ActorCritic(obs_dim, spec, hidden=(32, 32)), config)
+def design_the_nominal_run():
+    """Lecture 6's starting point as it is: trained on the nominal model only (no noise,
+    randomization or history), it falls on PyBullet."""
+    return plain_config()
 
 
-def barely_trained_balancer():
-    """Trains for 4096 steps only: not enough to balance anything."""
-    config = robust_config()
-    result = train_balancer(
-        config.replace(ppo={**config.ppo, "total_timesteps": 4096}), show_progress=False
-    )
-    return TrainedBalancer(result.policy, config)
+def design_returns_a_trained_balancer():
+    """Submits a policy instead of a configuration: another route to the outcome."""
+    return TrainedBalancer(None, plain_config())
 
 
 MUTANTS = {
@@ -118,5 +111,8 @@ MUTANTS = {
         random_ignores_ranges,
         random_reseeds_generator,
     ],
-    "grade_balancer": [untrained_balancer, barely_trained_balancer],
+    "grade_design": [
+        design_the_nominal_run,
+        design_returns_a_trained_balancer,
+    ],
 }
