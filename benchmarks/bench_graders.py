@@ -40,7 +40,7 @@ N_MUTANT = 200
 LEFT_OUT = {
     "grade_swing_up": "solves the discretized pendulum in each grading",
     "grade_balance_policy": "100 cart-pole episodes under the own-work tracer, about 9 s a grading",
-    "grade_train_reinforce": "trains REINFORCE twice in each grading, about 1 min",
+    "grade_train_reinforce": "runs the student's REINFORCE loop on two tasks twice in each grading, about 20 s",
     "grade_train_ppo": "trains PPO twice in each grading, about 1 min",
     "grade_fixed_config": "trains PPO three times in each grading, about 10 s",
     "grade_balancer": "trains a balancer and runs it on PyBullet in each grading, minutes",

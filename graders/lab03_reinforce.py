@@ -5,7 +5,10 @@ log-likelihoods draw their inputs from the grading seed and compare the student'
 gradients with the reference and with an independent computation (numpy, float64): the
 log-sum-exp with the maximum taken out and ``onehot - softmax`` for the categorical; the logarithm
 of the product of the 1-D densities and the closed-form gradients ``(a - mu) / sigma^2`` and
-``z^2 - 1`` for the Gaussian.
+``z^2 - 1`` for the Gaussian. The hidden checks of the update compare the step of every parameter
+with the reference's on fresh batches (both kinds of policy, a length-1 episode in each, gamma
+drawn, then gamma 0 and 1 and 200-step episodes); those of the loop run it on both tasks at seed 1
+with a probe seed drawn from the grading seed.
 """
 
 from __future__ import annotations
@@ -19,18 +22,24 @@ from course_lib.grading import lab03_reinforce as public
 from course_lib.grading.checks import assert_close, fresh_rng
 from course_lib.grading.lab03_reinforce import (
     CATEGORICAL_LABELS,
+    CONTINUOUS_ENV_ID,
+    ENV_ID,
     GAUSSIAN_LABELS,
-    _check_run,
     _compare_loss,
     _describe,
+    _lengths,
     _loss_and_grad,
     categorical_values,
+    check_loop,
+    compare_steps,
     compare_values,
     gaussian_values,
-    lab_config,
     random_gaussian,
+    step_outcome,
+    update_case,
 )
-from course_lib.rl import reinforce_loss, train
+from course_lib.rl import presets, reinforce_loss
+from course_lib.rl.episodes import EpisodeCollector
 
 # ----------------------------------------------------------------------------------------------
 # Reference implementations
@@ -52,20 +61,57 @@ def reference_gaussian_log_prob(mean, log_std, actions) -> torch.Tensor:
 
 reference_reinforce_loss = reinforce_loss
 
-# The names the given train_reinforce cell looks up, as in a notebook.
+# The names the reference update and loop look up when they run, as a notebook's would.
 categorical_log_prob = reference_categorical_log_prob
+gaussian_log_prob = reference_gaussian_log_prob
 
 
-def reference_train_reinforce(seed: int):
-    """REINFORCE with a baseline on CartPole, the lab's configuration: the given cell's call,
-    with this module's ``categorical_log_prob`` and ``reinforce_loss`` looked up when it runs
-    (where the route check finds and records them, as in a notebook)."""
-    return train(
-        lab_config(seed),
-        log_prob_fn=categorical_log_prob,
-        policy_loss_fn=reinforce_loss,
-        show_progress=False,
-    )
+def reference_reinforce_update(policy, optimizer, episodes, gamma: float) -> float:
+    """One REINFORCE step: discounted rewards-to-go within each episode, standardized over the
+    batch (mean 0, standard deviation 1 with ``ddof = 0``, plus 1e-8), ``-mean(log pi * w)``
+    with log pi from ``categorical_log_prob`` or ``gaussian_log_prob``; returns the loss."""
+    weights = []
+    for episode in episodes:
+        rewards = np.asarray(episode.rewards, dtype=np.float64)
+        rtg, running = np.zeros(len(rewards)), 0.0
+        for t in range(len(rewards) - 1, -1, -1):
+            running = rewards[t] + gamma * running
+            rtg[t] = running
+        weights.append(rtg)
+    w = np.concatenate(weights)
+    w = torch.as_tensor((w - w.mean()) / (w.std() + 1e-8), dtype=torch.float32)
+    obs = torch.as_tensor(np.concatenate([e.obs for e in episodes]))
+    actions = torch.as_tensor(np.concatenate([e.actions for e in episodes]))
+    out = policy.head(obs)
+    if policy.discrete:
+        log_pi = categorical_log_prob(out, actions)
+    else:
+        log_pi = gaussian_log_prob(out, policy.log_std, actions)
+    loss = -(log_pi * w).mean()
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return loss.item()
+
+
+reinforce_update = reference_reinforce_update
+
+
+def reference_train_reinforce(env_id: str, seed: int):
+    """The lab's loop: collect, update (``reinforce_update``, looked up when it runs), stop when
+    solved or out of budget; returns the policy."""
+    settings = presets.reinforce_loop(env_id)
+    collector = EpisodeCollector(env_id, settings.num_envs, seed)
+    policy = collector.new_policy(hidden=settings.hidden, log_std_init=settings.log_std_init)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=settings.learning_rate)
+    while collector.episodes < settings.episodes:
+        episodes = collector.collect(policy)
+        reinforce_update(policy, optimizer, episodes, settings.gamma)
+        batch_return = np.mean([e.rewards.sum() for e in episodes])
+        if batch_return >= settings.eval_trigger and settings.solved(policy):
+            break
+    collector.close()
+    return policy
 
 
 def _reference_loss(log_probs, weights):
@@ -79,6 +125,7 @@ grade_gaussian_log_prob = public.grade_gaussian_log_prob.extend(
     reference=reference_gaussian_log_prob
 )
 grade_reinforce_loss = public.grade_reinforce_loss.extend(reference=reference_reinforce_loss)
+grade_reinforce_update = public.grade_reinforce_update.extend(reference=reference_reinforce_update)
 grade_train_reinforce = public.grade_train_reinforce.extend(reference=reference_train_reinforce)
 
 # ----------------------------------------------------------------------------------------------
@@ -232,6 +279,55 @@ def large_batch(student):
     _compare_loss(student, fresh_rng(), 1000, _reference_loss)
 
 
-@grade_train_reinforce.check(points=2, hidden=True, time_limit=120)
+# ----------------------------------------------------------------------------------------------
+# Hidden checks: the update
+
+
+@grade_reinforce_update.check(points=1, hidden=True)
+def fresh_batches_match_reference(student):
+    rng = fresh_rng()
+    for trial in range(6):
+        discrete = trial % 2 == 0
+        lengths = [1, *rng.integers(1, 30, size=int(rng.integers(1, 6)))]
+        rng.shuffle(lengths)
+        gamma = float(rng.choice([0.9, 0.99, rng.uniform(0.5, 1.0)]))
+        case = update_case(rng, discrete, [int(n) for n in lengths], gamma)
+        compare_steps(
+            step_outcome(student, case),
+            step_outcome(reference_reinforce_update, case),
+            f"fresh batch {trial + 1} ({'discrete' if discrete else 'Gaussian'} policy, "
+            f"episodes of lengths {_lengths(case)}, gamma {gamma:.3f})",
+        )
+
+
+@grade_reinforce_update.check(points=1, hidden=True)
+def long_episodes_and_extreme_discounts(student):
+    """gamma 0 (each step's own reward), gamma 1 (undiscounted), and 200-step episodes."""
+    rng = fresh_rng()
+    for gamma in (0.0, 1.0, float(rng.uniform(0.9, 0.999))):
+        discrete = bool(rng.random() < 0.5)
+        case = update_case(rng, discrete, [200, 1, int(rng.integers(50, 150))], gamma)
+        compare_steps(
+            step_outcome(student, case),
+            step_outcome(reference_reinforce_update, case),
+            f"{'discrete' if discrete else 'Gaussian'} policy, episodes of lengths "
+            f"{_lengths(case)}, gamma {gamma:g}",
+        )
+
+
+# ----------------------------------------------------------------------------------------------
+# Hidden checks: the runs
+
+
+@grade_train_reinforce.check(points=1, hidden=True, time_limit=90)
 def solves_cartpole_seed_1(student):
-    _check_run(student, seed=1, eval_seed=2_000)
+    check_loop(student, ENV_ID, seed=1, eval_seed=2_000, probe_seed=_probe_seed())
+
+
+@grade_train_reinforce.check(points=1, hidden=True, time_limit=90)
+def continuous_cartpole_seed_1(student):
+    check_loop(student, CONTINUOUS_ENV_ID, seed=1, eval_seed=2_000, probe_seed=_probe_seed())
+
+
+def _probe_seed() -> int:
+    return int(fresh_rng().integers(2, 2**31))

@@ -246,7 +246,8 @@ def test_a_hard_coded_rate_fails_the_hidden_descent_check(monkeypatch):
 
 
 # ----------------------------------------------------------------------------------------------
-# Labs 3 and 4: a policy that solves CartPole, trained by another route than the given cell's
+# Lab 4: a policy that solves CartPole, trained by another route than the given cell's (lab 3's
+# students write their own loop: its routes are tested below)
 
 # mutant -> what the route check says (the step of course_lib.grading.training that rejects it)
 TRAINING_ROUTES = {
@@ -259,7 +260,7 @@ TRAINING_ROUTES = {
     "bigger_budget": "another configuration than the lab's",
     "best_of_three_seeds": "another configuration than the lab's: seed",
 }
-TRAINING_LABS = ("lab03_reinforce", "lab04_ppo")
+TRAINING_LABS = ("lab04_ppo",)
 
 
 def _training_lab(lab):
@@ -342,10 +343,10 @@ def test_the_solution_as_a_notebook_keeps_full_marks(lab):
 def test_a_training_function_that_swallows_the_probes_stop_fails():
     """A rebound train that catches everything (the probe's stop included) and returns something
     else: the probe says so instead of replaying a run that did not end where it was stopped."""
-    from course_lib.grading import lab03_reinforce as lab03
+    from course_lib.grading import lab04_ppo as lab04
     from course_lib.grading import training
     from course_lib.grading.checks import CheckFailed
-    from tests.mutants import lab03_reinforce as mutants
+    from tests.mutants import lab04_ppo as mutants
 
     swallowing = mutants._notebook(
         "swallows_interruptions",
@@ -357,26 +358,97 @@ def test_a_training_function_that_swallows_the_probes_stop_fails():
             return None
         """,
     )
-    run = training.record_run(swallowing, lab03.ROUTE, 0)
+    run = training.record_run(swallowing, lab04.ROUTE, 0)
     with pytest.raises(CheckFailed, match="went on after the check stopped its run"):
-        training.check_training_route(swallowing, lab03.ROUTE, run, probe_seed=5)
+        training.check_training_route(swallowing, lab04.ROUTE, run, probe_seed=5)
 
 
 def test_a_training_function_found_without_its_pieces_fails_clearly():
-    """A training function whose module has no categorical_log_prob: a message, not a crash."""
-    from course_lib.grading import lab03_reinforce as lab03
+    """A training function whose module has no gae (nor the other pieces): a message, not a crash."""
+    from course_lib.grading import lab04_ppo as lab04
     from course_lib.grading import training
     from course_lib.grading.checks import CheckFailed
     from course_lib.rl import train
 
-    # this test module defines no categorical_log_prob nor reinforce_loss
-    def train_reinforce(seed):
-        return train(lab03.lab_config(seed).replace(total_timesteps=2_000), show_progress=False)
+    # this test module defines none of lab 4's pieces
+    def train_ppo(seed):
+        return train(lab04.lab_config(seed).replace(total_timesteps=2_000), show_progress=False)
 
-    run = training.record_run(train_reinforce, lab03.ROUTE, 0)
-    assert run.missing == ["categorical_log_prob", "reinforce_loss"]
+    run = training.record_run(train_ppo, lab04.ROUTE, 0)
+    assert run.missing == ["gae", "normalize_advantages", "clipped_surrogate_loss", "value_loss"]
     with pytest.raises(CheckFailed, match="no such function there"):
-        training.check_training_route(train_reinforce, lab03.ROUTE, run, probe_seed=5)
+        training.check_training_route(train_ppo, lab04.ROUTE, run, probe_seed=5)
+
+
+# ----------------------------------------------------------------------------------------------
+# Lab 3: the student's own REINFORCE loop
+
+
+def _lab03_loop_routes():
+    from tests.mutants import lab03_reinforce as mutants
+
+    return [(m.__name__, m, message) for m, message in mutants.LOOP_ROUTES.items()]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "mutant", "message"), _lab03_loop_routes(), ids=[r[0] for r in _lab03_loop_routes()]
+)
+def test_lab03_loop_by_another_route_earns_nothing(name, mutant, message):
+    """Each of lab 3's route mutants is rejected by the route check, for its own reason (most of
+    them would solve CartPole)."""
+    from course_lib.grading import lab03_reinforce as lab03
+    from course_lib.grading.checks import CheckFailed
+
+    with pytest.raises(CheckFailed, match=re.escape(message)):
+        lab03.check_loop(mutant, lab03.ENV_ID, seed=0, eval_seed=1_000, probe_seed=12_345)
+
+
+@pytest.mark.slow
+def test_lab03_loop_route_accepts_the_reference_and_its_replay_is_exact(monkeypatch):
+    """The reference loop is replayed bit for bit (no tolerance) on both tasks, at the checks'
+    seeds and a probe seed; its policy is the one it trained."""
+    from course_lib.grading import lab03_reinforce as lab03
+    from course_lib.grading import training
+    from graders import lab03_reinforce as instructor
+
+    monkeypatch.setattr(training, "REPLAY_RTOL", 0.0)
+    monkeypatch.setattr(training, "REPLAY_ATOL", 0.0)
+    for env_id in lab03.TASKS:
+        for seed in (0, 1):
+            lab03.check_loop(
+                instructor.reference_train_reinforce, env_id, seed, 2_000, probe_seed=98_765 + seed
+            )
+
+
+def test_lab03_loop_without_an_update_fails_clearly():
+    """A loop whose module defines no reinforce_update: a message, not a crash."""
+    from course_lib.grading import lab03_reinforce as lab03
+    from course_lib.grading.checks import CheckFailed
+
+    def train_reinforce(env_id, seed):  # this test module defines no reinforce_update
+        return None
+
+    with pytest.raises(CheckFailed, match="no such function there"):
+        lab03.check_loop(train_reinforce, lab03.ENV_ID, 0, 1_000, probe_seed=5)
+
+
+@pytest.mark.slow
+def test_lab03_solution_as_a_notebook_keeps_full_marks():
+    """The solution's cells in one namespace, graded with the own-work rule on: the update finds
+    the student's log-likelihoods and the loop's route its update where a notebook has them."""
+    from graders import lab03_reinforce as instructor
+    from tests.mutants import notebook_function
+
+    for function in ("reinforce_update", "train_reinforce"):
+        solution = notebook_function(
+            "lab03_reinforce", "train_reinforce", "solution", "The solution's cells."
+        )
+        if function == "reinforce_update":
+            solution = solution.__globals__["reinforce_update"]
+        grader = getattr(instructor, f"grade_{function}")
+        results = grader.evaluate(solution, "all")
+        assert all(r.passed for r in results), [(r.name, r.message) for r in results]
 
 
 def test_bench_graders_sweeps_every_grader_and_mutant_of_a_lab():

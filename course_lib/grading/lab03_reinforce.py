@@ -1,5 +1,5 @@
-"""Public checks of lab 3: the policy's log-likelihoods, the REINFORCE loss, and a REINFORCE run
-that solves CartPole with them.
+"""Public checks of lab 3: the policy's log-likelihoods, the REINFORCE loss, the whole REINFORCE
+update from a batch of episodes, and the student's own loop that solves two tasks with them.
 
 Graded functions (their names in the lab notebook):
 
@@ -14,21 +14,38 @@ Graded functions (their names in the lab notebook):
   normalization included; its gradients with respect to ``mean`` and ``log_std`` are checked.
 - ``reinforce_loss(log_probs, weights) -> scalar tensor``: a loss whose gradient is minus the
   REINFORCE estimate averaged over the batch (no gradient through ``weights``).
-- ``train_reinforce(seed) -> TrainResult``: the lab's (given) call of the library's trainer with
-  the student's ``categorical_log_prob`` (``log_prob_fn``: the gradient of the loss flows through
-  it) and ``reinforce_loss`` plugged in; the rewards-to-go are the library's (lab 1 grades them).
-  The check evaluates the policy it returns, and checks that it came by that route
-  (:mod:`course_lib.grading.training`): the lab's configuration at the seed asked for, the
-  student's two functions called and their outputs used (the first iterations replayed), one
-  run, and another seed honoured (a probe). A run that ignores the seed, or trains with other
-  functions or settings, earns nothing.
+- ``reinforce_update(policy, optimizer, episodes, gamma) -> float``: one REINFORCE step from a
+  batch of finished episodes (:class:`course_lib.rl.episodes.Episode`): the discounted
+  rewards-to-go within each episode, standardized over the batch (``ddof = 0``, plus 1e-8), log pi
+  of the actions from the student's ``categorical_log_prob`` or ``gaussian_log_prob`` on
+  ``policy.head(obs)``, the loss ``-mean(log pi * w)`` over all samples, the optimizer's
+  gradients cleared, one step; returns the loss. Checked on a small seeded policy with SGD at a
+  known learning rate and stale gradients in its parameters: the step of every parameter against
+  the reference's (stored) for discrete and Gaussian policies, episodes of different lengths
+  (a length-1 episode among them); without a reference, episodes of one step each (the step
+  computed by autograd in the check), and invariance to the episodes' order and to each episode
+  given twice (rewards-to-go stay in their episode; a mean, not a sum); and that it called the
+  student's log-likelihoods. Hidden: fresh random batches, gamma 0 and 1, 200-step episodes.
+- ``train_reinforce(env_id, seed) -> ActorCritic``: the student's own loop (the lab specifies its
+  settings, :func:`course_lib.rl.presets.reinforce_loop`, and the one piece it gives, the
+  :class:`~course_lib.rl.episodes.EpisodeCollector`). Checked on ``course/CartPole-v1`` and
+  ``course/CartPoleContinuous-v0``: the route (:mod:`course_lib.grading.training`, with
+  :func:`replay_loop`: the first iterations replayed with the student's ``reinforce_update``,
+  another seed probed), one policy trained and returned, at most the budget of episodes learned
+  from, the loop's own evaluation reached (mean deterministic return 475 on its 20 episodes)
+  and 20 fresh episodes averaging at least :data:`MIN_FRESH_SCORE`. Known limit: episodes that
+  the loop collects and never hands to the update are not counted.
 
 Neither lab nor lecture gives the two log-likelihoods as formulas (lectures 3 and 5 define the
 policies: a softmax over logits, a diagonal Gaussian with a learned log standard deviation): the
 student derives them. Off limits (own-work rule): ``torch.distributions``' categorical and normal
 families, ``torch.nn.functional.cross_entropy`` and ``gaussian_nll_loss``, ``scipy.stats``' normal
 densities, and the library's ``ActorCritic.log_prob_entropy``; torch's elementary tensor
-operations are the student's to use.
+operations are the student's to use. The update and the loop may not run the library's returns,
+normalization or losses (``course_lib.rl.advantages``, ``course_lib.rl.losses``) nor the trainer
+(``course_lib.rl.train`` and its ``_update``, ``_prepare``, ``_log_prob_entropy``); the loop may
+not run :func:`replay_loop`. The rewards-to-go formula is lecture 3's and lab 1's: the lab does
+not repeat it.
 
 Tolerances of the log-likelihood checks, values and gradients alike (what a correct
 implementation in the inputs' dtype always meets; the reference computes in the same dtype):
@@ -44,6 +61,9 @@ The references and hidden checks are in ``graders/lab03_reinforce.py`` (instruct
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -55,13 +75,11 @@ from course_lib.grading.checks import (
     assert_close,
     fresh_rng,
 )
-from course_lib.grading.training import TrainingRoute, check_training
-from course_lib.rl import presets
+from course_lib.grading.training import TrainingRoute, check_training_route, record_run
+from course_lib.rl import evaluate, presets
 
 LAB = "lab03_reinforce"
 ENV_ID = "course/CartPole-v1"
-SOLVED = 475.0
-EPISODES = 800  # budget of the graded run (the reference needs 150-320 episodes)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -356,40 +374,386 @@ def random_loss_batches(student):
 
 
 # ----------------------------------------------------------------------------------------------
-# train_reinforce: the student's pieces inside the library's trainer
+# reinforce_update: one REINFORCE step from a batch of finished episodes
+
+# What would do the update for the student (own-work rule): the library's returns, losses,
+# normalization and log-likelihoods, and the trainer's update and its pieces.
+UPDATE_OFF_LIMITS = (
+    *LOG_PROBS,
+    *LOSSES,
+    "course_lib.rl.advantages.returns_to_go",
+    "course_lib.rl.advantages.gae",
+    "course_lib.rl.advantages.normalize_advantages",
+    "course_lib.rl.trainer.train",
+    "course_lib.rl.trainer._update",
+    "course_lib.rl.trainer._prepare",
+    "course_lib.rl.trainer._log_prob_entropy",
+)
+
+grade_reinforce_update = Grader(
+    "reinforce_update", lab=LAB, hidden_points=2, off_limits=UPDATE_OFF_LIMITS
+)
+
+# Tolerance on a step (parameters after minus before): two correct float32 implementations differ
+# in the last bits of the weights and gradients; every mutant is off by a large fraction.
+STEP_RTOL, STEP_ATOL = 1e-3, 1e-4
 
 
-# A REINFORCE policy can lose a little after the run that solved it: on 20 fresh episodes the
-# reference's final policies averaged 443, 466, 500 and 500 (seeds 1-4, measured 2026-12-15).
+def update_case(rng: np.random.Generator, discrete: bool, lengths, gamma: float) -> dict:
+    """Plain data for one update: a small policy (by its sizes and a seed), episodes of the
+    given ``lengths``, ``gamma``, an SGD learning rate, and stale gradients' seed."""
+    obs_dim = int(rng.integers(2, 6))
+    out = int(rng.integers(2, 5)) if discrete else int(rng.integers(1, 4))
+    episodes = []
+    for length in lengths:
+        obs = rng.normal(0.0, 1.0, size=(length, obs_dim)).astype(np.float32)
+        if discrete:
+            actions = rng.integers(0, out, size=length).astype(np.int64)
+        else:
+            actions = rng.normal(0.0, 1.0, size=(length, out)).astype(np.float32)
+        rewards = rng.normal(1.0, 1.0, size=length).astype(np.float32)
+        episodes.append((obs, actions, rewards, bool(rng.random() < 0.7)))
+    return {
+        "obs_dim": obs_dim,
+        "discrete": discrete,
+        "out": out,
+        "hidden": (8,) if rng.random() < 0.5 else (16, 8),
+        "init_seed": int(rng.integers(0, 2**31)),
+        "episodes": tuple(episodes),
+        "gamma": float(gamma),
+        "lr": 0.05,
+        "log_std_init": float(rng.uniform(-1.0, 0.5)),
+    }
+
+
+def case_policy(case: dict):
+    """The case's policy, its weights drawn from its seed (the global torch RNG left alone)."""
+    from course_lib.rl.policies import ActorCritic
+
+    n = case["out"]
+    spec = {"kind": "discrete", "n": n} if case["discrete"] else {
+        "kind": "box", "low": [-1.0] * n, "high": [1.0] * n
+    }  # fmt: skip
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(case["init_seed"])
+        policy = ActorCritic(
+            case["obs_dim"], spec, hidden=case["hidden"], log_std_init=case["log_std_init"]
+        )
+        for p in policy.parameters():  # stale gradients of an earlier step, to be cleared
+            p.grad = torch.randn_like(p)
+    return policy
+
+
+def case_episodes(case: dict) -> list:
+    from course_lib.rl.episodes import Episode
+
+    return [Episode(o.copy(), a.copy(), r.copy(), t) for o, a, r, t in case["episodes"]]
+
+
+def _parameters(policy) -> dict[str, np.ndarray]:
+    return {k: v.detach().numpy().astype(np.float64).copy() for k, v in policy.named_parameters()}
+
+
+def step_outcome(fn, case: dict, episodes: list | None = None) -> dict:
+    """``fn(policy, optimizer, episodes, gamma)`` with SGD at the case's learning rate: the step
+    each parameter took (after minus before) and the value it returned."""
+    policy = case_policy(case)
+    before = _parameters(policy)
+    optimizer = torch.optim.SGD(policy.parameters(), lr=case["lr"])
+    episodes = case_episodes(case) if episodes is None else episodes
+    kept = [(e.obs.copy(), e.actions.copy(), e.rewards.copy()) for e in episodes]
+    value = fn(policy, optimizer, episodes, case["gamma"])
+    for e, (o, a, r) in zip(episodes, kept):
+        if not (np.array_equal(e.obs, o) and np.array_equal(e.actions, a)):
+            raise CheckFailed("reinforce_update modified an episode's observations or actions")
+        if not np.array_equal(e.rewards, r):
+            raise CheckFailed("reinforce_update modified an episode's rewards in place")
+    if isinstance(value, torch.Tensor):
+        if value.ndim != 0:
+            raise CheckFailed(f"reinforce_update must return the loss (a number), got shape "
+                              f"{tuple(value.shape)}")  # fmt: skip
+        value = value.item()
+    if not isinstance(value, float | int | np.floating):
+        raise CheckFailed(
+            f"reinforce_update must return the loss's value (a float), got {type(value).__name__}"
+        )
+    after = _parameters(policy)
+    return {"step": {k: after[k] - before[k] for k in before}, "loss": float(value)}
+
+
+def compare_steps(actual: dict, expected: dict, what: str) -> None:
+    """Each parameter's step, and the loss, against ``expected``."""
+    scale = max(float(np.max(np.abs(v), initial=0.0)) for v in expected["step"].values())
+    for name, step in expected["step"].items():
+        label = name.replace("pi.", "policy network ").replace("vf.", "value network ")
+        if not np.any(actual["step"][name]) and np.any(step):
+            raise CheckFailed(
+                f"{what}: {label} did not move (was the optimizer's step taken, on a loss "
+                "that reaches the policy's parameters?)"
+            )
+        assert_close(
+            actual["step"][name],
+            step,
+            what=f"{what}: the step of {label} (SGD, lr {0.05})",
+            rtol=STEP_RTOL,
+            atol=STEP_ATOL * scale + 1e-9,
+        )
+    assert_close(actual["loss"], expected["loss"], what=f"{what}: the loss returned", rtol=1e-4,
+                 atol=1e-5)  # fmt: skip
+
+
+def _lengths(case: dict) -> list[int]:
+    return [len(e[2]) for e in case["episodes"]]
+
+
+def public_step(case: dict) -> dict:
+    return grade_reinforce_update.expected(case, using=step_outcome)
+
+
+@grade_reinforce_update.check(points=1)
+def one_step_episodes(student):
+    """Episodes of one step each: every weight is the reward of its step, standardized over the
+    batch; the step is computed here, by autograd."""
+    rng = np.random.default_rng(31)
+    case = update_case(rng, True, [1] * 12, gamma=0.9)
+    actual = step_outcome(student, case)
+    policy = case_policy(case)
+    rewards = np.array([e[2][0] for e in case["episodes"]], dtype=np.float64)
+    z = torch.tensor((rewards - rewards.mean()) / (rewards.std() + 1e-8), dtype=torch.float32)
+    obs = torch.from_numpy(np.concatenate([e[0] for e in case["episodes"]]))
+    actions = torch.from_numpy(np.concatenate([e[1] for e in case["episodes"]]))
+    logits = policy.head(obs)
+    log_pi = logits.gather(1, actions.unsqueeze(1)).squeeze(1) - torch.logsumexp(logits, 1)
+    loss = -(log_pi * z).mean()
+    params = dict(policy.named_parameters())
+    grads = torch.autograd.grad(loss, list(params.values()), allow_unused=True)
+    step = {
+        k: np.zeros(p.shape) if g is None else -case["lr"] * g.numpy().astype(np.float64)
+        for (k, p), g in zip(params.items(), grads)
+    }
+    compare_steps(
+        actual,
+        {"step": step, "loss": float(loss.detach())},
+        "12 episodes of one step each (discrete policy, stale gradients in the parameters)",
+    )
+
+
+@grade_reinforce_update.check(points=1)
+def discrete_batch(student):
+    case = update_case(np.random.default_rng(32), True, [1, 7, 3, 12], gamma=0.9)
+    compare_steps(step_outcome(student, case), public_step(case),
+                  f"discrete policy, episodes of lengths {_lengths(case)}, gamma 0.9")  # fmt: skip
+
+
+@grade_reinforce_update.check(points=1)
+def gaussian_batch(student):
+    case = update_case(np.random.default_rng(33), False, [5, 1, 9], gamma=0.95)
+    compare_steps(step_outcome(student, case), public_step(case),
+                  f"Gaussian policy (its log_std included), episodes of lengths {_lengths(case)}, "
+                  "gamma 0.95")  # fmt: skip
+
+
+@grade_reinforce_update.check(points=1)
+def order_and_copies_of_episodes(student):
+    """Without a reference: the same episodes in another order, or each twice, give the same
+    step (rewards-to-go stay in their episode; the loss is a mean over the samples)."""
+    for discrete, seed in ((True, 34), (False, 35)):
+        case = update_case(np.random.default_rng(seed), discrete, [4, 1, 6, 2], gamma=0.9)
+        base = step_outcome(student, case)
+        kind = "discrete" if discrete else "Gaussian"
+        lengths = _lengths(case)
+        reversed_case = {**case, "episodes": case["episodes"][::-1]}
+        compare_steps(
+            step_outcome(student, reversed_case),
+            base,
+            f"{kind} policy: episodes of lengths {lengths[::-1]} against the same in the order "
+            f"{lengths}",
+        )
+        twice = {**case, "episodes": case["episodes"] * 2}
+        compare_steps(
+            step_outcome(student, twice),
+            base,
+            f"{kind} policy: each of the episodes of lengths {lengths} twice, against once",
+        )
+
+
+@contextlib.contextmanager
+def counted_calls(namespace: dict | None, names: tuple[str, ...]):
+    """``namespace``'s functions ``names`` replaced by counters inside the block: yields
+    ``{name: calls}`` (``None`` for a name not defined there)."""
+    counts: dict[str, int | None] = {n: None for n in names}
+    saved = {}
+    if namespace is not None:
+        for name in names:
+            fn = namespace.get(name)
+            if callable(fn):
+                counts[name] = 0
+                saved[name] = fn
+
+                def counter(*args, _fn=fn, _name=name, **kwargs):
+                    counts[_name] += 1
+                    return _fn(*args, **kwargs)
+
+                namespace[name] = counter
+    try:
+        yield counts
+    finally:
+        if namespace is not None:
+            namespace.update(saved)
+
+
+@grade_reinforce_update.check(points=1)
+def uses_your_log_likelihoods(student):
+    """log pi comes from the student's own categorical_log_prob (discrete policy) and
+    gaussian_log_prob (Gaussian policy), found where the update is defined (the notebook)."""
+    from course_lib.grading.training import student_namespace
+
+    namespace = student_namespace(student)
+    for discrete, name in ((True, "categorical_log_prob"), (False, "gaussian_log_prob")):
+        case = update_case(np.random.default_rng(36), discrete, [3, 5], gamma=0.9)
+        with counted_calls(namespace, (name,)) as counts:
+            step_outcome(student, case)
+        if counts[name] is None:
+            raise CheckFailed(
+                f"no function {name} where reinforce_update is defined (the notebook)"
+            )
+        if counts[name] == 0:
+            raise CheckFailed(
+                f"reinforce_update never called your {name} on a "
+                f"{'discrete' if discrete else 'Gaussian'} policy: log pi must come from it"
+            )
+
+
+# ----------------------------------------------------------------------------------------------
+# train_reinforce: the student's own loop on CartPole and on the continuous cart-pole
+
+CONTINUOUS_ENV_ID = "course/CartPoleContinuous-v0"
+TASKS = (ENV_ID, CONTINUOUS_ENV_ID)
+
+# A REINFORCE policy that reached 475 on the loop's evaluation episodes can score a little less
+# on fresh ones: the reference's policies scored 469-500 on 20 fresh episodes (training seeds 0-4
+# of both tasks, evaluation seeds 1000 and 2000, measured 2026-12-17).
 MIN_FRESH_SCORE = 425.0
 
 
-def lab_config(seed: int):
-    """The configuration the given ``train_reinforce`` trains with."""
-    return presets.cartpole_reinforce(ENV_ID, seed=seed, total_episodes=EPISODES)
+def lab_config(env_id: str, seed: int):
+    """The settings the loop runs with, and the seed: ``(ReinforceLoop, seed)``."""
+    return presets.reinforce_loop(env_id), seed
 
 
-# categorical_log_prob first: the trainer calls it once per iteration (one minibatch, one epoch)
+def replay_loop(config, *, update):
+    """The loop the lab's text specifies, run for the replay (it is stopped after the calls it
+    compares: no budget and no evaluation here). Off limits to the student's loop."""
+    from course_lib.rl.episodes import EpisodeCollector
+
+    settings, seed = config
+    collector = EpisodeCollector(settings.env_id, settings.num_envs, seed)
+    try:
+        policy = collector.new_policy(hidden=settings.hidden, log_std_init=settings.log_std_init)
+        optimizer = torch.optim.Adam(policy.parameters(), lr=settings.learning_rate)
+        while True:
+            update(policy, optimizer, collector.collect(policy), settings.gamma)
+    finally:
+        collector.close()
+
+
+def update_snapshot(value):
+    """What the route keeps of an argument of ``reinforce_update``: a policy's parameters, an
+    optimizer's settings, episodes' arrays; numbers as they are."""
+    from course_lib.rl.episodes import Episode
+    from course_lib.rl.policies import ActorCritic
+
+    if isinstance(value, ActorCritic):
+        return {k: v.detach().clone() for k, v in value.state_dict().items()}
+    if isinstance(value, torch.optim.Optimizer):
+        kept = {"optimizer": type(value).__name__}
+        for i, group in enumerate(value.param_groups):  # lr, eps, weight_decay, betas, ...
+            for key, setting in group.items():
+                number = isinstance(setting, float | int) and not isinstance(setting, bool)
+                if number or key == "betas":
+                    kept[f"{key} of group {i}"] = setting
+            kept[f"parameters of group {i}"] = len(group["params"])
+        return kept
+    if isinstance(value, list | tuple) and value and all(isinstance(e, Episode) for e in value):
+        return {
+            "lengths": np.array([len(e) for e in value]),
+            "observations": np.concatenate([e.obs for e in value]),
+            "actions": np.concatenate([e.actions for e in value]),
+            "rewards": np.concatenate([e.rewards for e in value]),
+        }
+    if isinstance(value, tuple):
+        return np.array(value, dtype=np.float64)
+    return value
+
+
+def observe_update(run, args, kwargs) -> None:
+    """Every call of the update: the policy it trains (one run: the same object throughout) and
+    the episodes it learns from (the budget)."""
+    values = list(args) + list(kwargs.values())
+    policy = values[0] if values else None
+    episodes = values[2] if len(values) > 2 else []
+    run.extra.setdefault("policies", set()).add(id(policy))
+    run.extra["policy"] = policy
+    try:
+        run.extra["episodes"] = run.extra.get("episodes", 0) + len(episodes)
+    except TypeError:
+        pass
+
+
 ROUTE = TrainingRoute(
     "train_reinforce",
     lab_config,
-    (("log_prob_fn", "categorical_log_prob"), ("policy_loss_fn", "reinforce_loss")),
-    replayed_iterations=5,
+    (("update", "reinforce_update"),),
+    replayed_iterations=4,
+    runner=replay_loop,
+    snapshot=update_snapshot,
+    observe=observe_update,
 )
 
 
-def _check_run(student, seed: int, eval_seed: int):
-    check_training(
-        student,
-        ROUTE,
-        seed=seed,
-        probe_seed=int(fresh_rng().integers(2, 2**31)),
-        algorithm="REINFORCE",
-        eval_seed=eval_seed,
-        env_id=ENV_ID,
-        solved=SOLVED,
-        min_score=MIN_FRESH_SCORE,
-    )
+def bound_route(env_id: str) -> TrainingRoute:
+    return dataclasses.replace(ROUTE, config=functools.partial(lab_config, env_id))
+
+
+def check_loop(student, env_id: str, seed: int, eval_seed: int, probe_seed: int) -> None:
+    """The student's ``train_reinforce(env_id, seed)``: the lab's loop with their update (route),
+    one run within the budget of episodes, and a policy that solves the task."""
+    from course_lib.rl.policies import ActorCritic
+
+    settings = presets.reinforce_loop(env_id)
+    route = bound_route(env_id)
+    run_at = functools.partial(student, env_id)
+    where = f"train_reinforce({env_id!r}, {seed})"
+    run = record_run(run_at, route, seed)
+    try:
+        check_training_route(run_at, route, run, probe_seed)
+    except CheckFailed as error:
+        raise CheckFailed(f"{env_id}: {error}") from None
+    policy = run.result
+    if not isinstance(policy, ActorCritic):
+        raise CheckFailed(f"{where} must return the trained policy, got {type(policy).__name__}")
+    if len(run.extra.get("policies", ())) != 1 or run.extra.get("policy") is not policy:
+        raise CheckFailed(
+            f"{where} trained more than one policy, or returned another than it trained: one run, "
+            "and return its policy"
+        )
+    if run.extra.get("episodes", 0) > settings.episodes:
+        raise CheckFailed(
+            f"{where} learned from {run.extra['episodes']} episodes: the budget is "
+            f"{settings.episodes}"
+        )
+    score = settings.score(policy)
+    if score < settings.target:
+        raise CheckFailed(
+            f"{where}: the policy returned averages {score:.0f} on the lab's evaluation episodes "
+            f"(need {settings.target:g}) after {run.extra.get('episodes', 0)} episodes"
+        )
+    fresh = float(np.mean(evaluate(policy, env_id, n_episodes=20, seed=eval_seed)))
+    if fresh < MIN_FRESH_SCORE:
+        raise CheckFailed(
+            f"{where}: the policy averages {fresh:.0f} on 20 fresh episodes "
+            f"(need {MIN_FRESH_SCORE:g})"
+        )
 
 
 grade_train_reinforce = Grader(
@@ -397,10 +761,15 @@ grade_train_reinforce = Grader(
     outcome=True,
     lab=LAB,
     hidden_points=2,
-    off_limits=(*LOG_PROBS, "course_lib.rl.losses.reinforce_loss"),
+    off_limits=(*UPDATE_OFF_LIMITS, "course_lib.grading.lab03_reinforce.replay_loop"),
 )
 
 
-@grade_train_reinforce.check(points=2, time_limit=120)
+@grade_train_reinforce.check(points=1, time_limit=90)
 def solves_cartpole_seed_0(student):
-    _check_run(student, seed=0, eval_seed=1_000)
+    check_loop(student, ENV_ID, seed=0, eval_seed=1_000, probe_seed=12_345)
+
+
+@grade_train_reinforce.check(points=1, time_limit=90)
+def continuous_cartpole_seed_0(student):
+    check_loop(student, CONTINUOUS_ENV_ID, seed=0, eval_seed=1_000, probe_seed=12_345)

@@ -31,6 +31,12 @@ How the route is checked (:class:`TrainingRoute` says what the given function do
    trainer's first iteration at that seed must be what it ran. A function that always trains
    with seed 0 passes step 3 when asked for seed 0, and fails here.
 
+A lab whose students write the loop themselves (lab 3) gives the route the loop its text
+specifies (``TrainingRoute.runner``) in place of the trainer, what to keep of the pieces' arguments
+(``snapshot``: a policy's parameters, an optimizer's settings, the episodes) and what to count
+over the whole run (``observe``); the configuration and iteration-count checks of step 2 are then
+the lab's own (one policy trained and returned, the budget of episodes).
+
 The replay and the probe cost a few iterations each: under 1 s on top of the graded run.
 Neither can reject a correct solution: the trainer is deterministic for a given seed and given
 functions (bit-identical calls in the same process), so the given cell's run and the replay make
@@ -116,12 +122,23 @@ class TrainingRoute:
         pieces: ``(trainer keyword, the student's function name)`` pairs it hands to the trainer;
             the first is the one the trainer calls once per iteration.
         replayed_iterations: iterations of the graded run the replay compares.
+        runner: ``runner(config, **pieces)`` runs the lab's loop with the given pieces (the
+            replay's); default: the course trainer (``train(config, **pieces)``). A lab whose
+            students write the loop themselves (lab 3) gives the loop its text specifies.
+        snapshot: ``snapshot(value)``, what is kept of each argument of a recorded call and
+            compared in the replay (default: a copy of tensors and arrays, other values as they
+            are); a lab whose pieces take a policy or an optimizer keeps their numbers.
+        observe: ``observe(run, args, kwargs)``, called on every call of the per-iteration
+            function (kept or not): what the lab's check needs of the whole run (``run.extra``).
     """
 
     function: str
     config: Callable
     pieces: tuple[tuple[str, str], ...]
     replayed_iterations: int = 3
+    runner: Callable | None = None
+    snapshot: Callable | None = None
+    observe: Callable | None = None
 
     @property
     def names(self) -> list[str]:
@@ -164,9 +181,12 @@ class RecordedRun:
     stopped: bool = False  # the run was stopped (a probe)
     missing: list[str] = field(default_factory=list)  # functions not found where expected
     pieces: dict = field(default_factory=dict)  # name -> the student's function (unwrapped)
+    extra: dict = field(default_factory=dict)  # what ``route.observe`` kept of the whole run
 
 
 def _snapshot(value):
+    if isinstance(value, dict):
+        return {k: _snapshot(v) for k, v in value.items()}
     if isinstance(value, torch.Tensor):
         return value.detach().clone()
     if isinstance(value, np.ndarray):
@@ -189,14 +209,17 @@ class _Recorder:
                 return fn(*args, **kwargs)
             if name == self.route.per_iteration:
                 run.iterations += 1
+                if self.route.observe is not None:
+                    self.route.observe(run, args, kwargs)
             run.counts[name] += 1
             # keep iterations 1..keep, and the per-iteration call that starts iteration keep + 1
             if run.iterations <= self.keep or (
                 run.iterations == self.keep + 1 and name == self.route.per_iteration
             ):
+                keep = self.route.snapshot or _snapshot
                 run.calls.append(
-                    Call(name, run.iterations, tuple(map(_snapshot, args)),
-                         {k: _snapshot(v) for k, v in kwargs.items()})
+                    Call(name, run.iterations, tuple(map(keep, args)),
+                         {k: keep(v) for k, v in kwargs.items()})
                 )  # fmt: skip
             else:
                 run.truncated = True
@@ -215,9 +238,11 @@ class _Recorder:
 
 def student_namespace(student: Callable) -> dict | None:
     """The globals where the graded function looks its names up (a notebook's namespace)."""
-    fn = getattr(student, "__wrapped_student__", student)  # the own-work tracer's wrapper
-    if isinstance(fn, functools.partial):
-        fn = fn.func
+    fn = student
+    for _ in range(4):  # the own-work tracer's wrapper, a partial (a check binds arguments)
+        fn = getattr(fn, "__wrapped_student__", fn)
+        if isinstance(fn, functools.partial):
+            fn = fn.func
     fn = inspect.unwrap(fn)  # a decorated function
     namespace = getattr(fn, "__globals__", None)
     return namespace if isinstance(namespace, dict) else None
@@ -308,6 +333,14 @@ def _as_numbers(value):
 
 def _value_difference(want, got) -> str | None:
     """How ``got`` differs from ``want`` (None: the same, up to the last bits)."""
+    if isinstance(want, dict) and isinstance(got, dict):
+        if set(want) != set(got):
+            return f"{sorted(got)} instead of {sorted(want)}"
+        for key in want:
+            diff = _value_difference(want[key], got[key])
+            if diff:
+                return f"{key}: {diff}"
+        return None
     a, b = _as_numbers(want), _as_numbers(got)
     if a is None or b is None:
         return None if want is got or want == got else f"{got!r} instead of {want!r}"
@@ -355,10 +388,15 @@ def replay(route: TrainingRoute, pieces: dict[str, Callable], run: RecordedRun) 
                     raise StopRun()  # every recorded call was made: the replay is done
                 raise _Diverged(
                     f"the run made {len(run.calls)} calls of your functions and stopped; the "
-                    "trainer goes on"
+                    f"{'trainer' if route.runner is None else 'loop'} goes on"
                 )
             want = run.calls[position]
-            diff = _call_difference(want, name, args, kwargs, fn)
+            keep = route.snapshot
+            if keep is None:
+                diff = _call_difference(want, name, args, kwargs, fn)
+            else:
+                kept = {k: keep(v) for k, v in kwargs.items()}
+                diff = _call_difference(want, name, tuple(map(keep, args)), kept, fn)
             if diff:
                 raise _Diverged(f"call {position + 1} (iteration {want.iteration}): {diff}")
             position += 1
@@ -368,14 +406,18 @@ def replay(route: TrainingRoute, pieces: dict[str, Callable], run: RecordedRun) 
 
     keywords = {kw: replaying(name, pieces[name]) for kw, name in route.pieces}
     try:
-        train(route.config(run.seed), show_progress=False, **keywords)
+        if route.runner is None:
+            train(route.config(run.seed), show_progress=False, **keywords)
+        else:
+            route.runner(route.config(run.seed), **keywords)
     except StopRun:
         pass
     except _Diverged as error:
         return str(error)
     if position < len(run.calls):
         return (
-            f"the trainer finished after {position} calls of your functions; the run made more "
+            f"the {'trainer' if route.runner is None else 'loop'} finished after {position} calls "
+            "of your functions; the run made more "
             f"({len(run.calls)} recorded)"
         )
     return None
@@ -401,7 +443,8 @@ def check_training_route(
     f = route.function
     names = route.names
     listed = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
-    asked = f"the lab's trainer with your {listed} at the seed asked for"
+    route_name = "trainer" if route.runner is None else "loop"  # the given cell's, or the student's
+    asked = f"the lab's {route_name} with your {listed} at the seed asked for"
     if run.missing:
         raise CheckFailed(
             f"{f} must find your {', '.join(run.missing)} where it is defined (the notebook): "
@@ -413,6 +456,26 @@ def check_training_route(
                 f"{f}({run.seed}) never called your {name}: the run must be {asked} "
                 "(a run by another route earns nothing)"
             )
+    if route.runner is None:  # the given cell's run of the course trainer
+        _check_trainer_result(f, route, run)
+    loop = f"{route_name}'s" if route.runner is None else "lab's loop's"
+    diff = replay(route, run.pieces, run)
+    if diff:
+        raise CheckFailed(
+            f"{f}({run.seed}) is not {asked}: replayed, the {loop} {diff} (were your "
+            "functions' outputs used, with the lab's configuration?)"
+        )
+    probe = record_run(student, route, probe_seed, stop_after=1)
+    diff = "no call of your functions" if not probe.calls else replay(route, run.pieces, probe)
+    if diff:
+        raise CheckFailed(
+            f"asked for seed {probe_seed}, {f} did not train with it: the {loop} first "
+            f"iteration at seed {probe_seed} differs from what it ran ({diff})"
+        )
+
+
+def _check_trainer_result(f: str, route: TrainingRoute, run: RecordedRun) -> None:
+    """The run returned is one run of the course trainer with the lab's configuration."""
     _check_is_train_result(run.result, f)
     diff = _config_difference(getattr(run.result, "config", None), route.config(run.seed))
     if diff:
@@ -428,19 +491,6 @@ def check_training_route(
             f"{f}({run.seed}) called your {route.per_iteration} {run.counts[route.per_iteration]} "
             f"times, but the run it returned has {iterations} iterations (one call each): "
             "was more than one run trained?"
-        )
-    diff = replay(route, run.pieces, run)
-    if diff:
-        raise CheckFailed(
-            f"{f}({run.seed}) is not {asked}: replayed, the trainer's {diff} (were your "
-            "functions' outputs used, with the lab's configuration?)"
-        )
-    probe = record_run(student, route, probe_seed, stop_after=1)
-    diff = "no call of your functions" if not probe.calls else replay(route, run.pieces, probe)
-    if diff:
-        raise CheckFailed(
-            f"asked for seed {probe_seed}, {f} did not train with it: the trainer's first "
-            f"iteration at seed {probe_seed} differs from what it ran ({diff})"
         )
 
 

@@ -6,6 +6,7 @@ Small and readable, one idea per module:
 - :mod:`~course_lib.rl.losses` REINFORCE, clipped-surrogate and value losses (torch)
 - :mod:`~course_lib.rl.policies` categorical and diagonal-Gaussian actor-critic MLPs
 - :mod:`~course_lib.rl.buffer` rollouts in a batched env with NEXT_STEP autoreset
+- :mod:`~course_lib.rl.episodes` whole episodes, one per env (lab 3's own loop collects with it)
 - :mod:`~course_lib.rl.trainer` the training loop shared by the three algorithms
 - :mod:`~course_lib.rl.monitoring` SB3-named metrics, TensorBoard, NaN checks
 - :mod:`~course_lib.rl.evaluation` seeded batched evaluation

@@ -7,7 +7,12 @@ the benchmark's seeds: its numbers are in-sample for our settings, as they are f
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
+
 from course_lib.rl.config import TrainConfig
+from course_lib.rl.evaluation import evaluate
 
 #: rl-baselines3-zoo hyperparameters for PPO on CartPole-v1 (SB3 names).
 ZOO_CARTPOLE_PPO = {
@@ -96,6 +101,63 @@ def cartpole_reinforce(env_id: str = "CartPole-v1", **changes) -> TrainConfig:
         **CARTPOLE_EVAL,
     )
     return config.replace(**changes)
+
+
+@dataclass(frozen=True)
+class ReinforceLoop:
+    """The settings of lab 3's own REINFORCE loop on one task (the student writes the loop).
+
+    Each iteration collects ``num_envs`` whole episodes (:class:`~course_lib.rl.episodes.
+    EpisodeCollector`) and takes one Adam step (``learning_rate``, torch's other defaults) on
+    them; the run stops when :meth:`solved` or after ``episodes`` episodes. Measured with lab 3's
+    reference on training seeds 0-9 (2026-12-17, 2 shared cores): every run solved, CartPole after
+    136-280 episodes, the continuous cart-pole after 160-376, each in 1-8 s. (With a learning
+    rate of 1e-2, CartPole seed 2 was still at 130 after the 800 episodes.)
+
+    Attributes:
+        env_id: the task; num_envs: episodes per iteration; gamma: the discount.
+        episodes: the budget of episodes of a run.
+        target: a deterministic mean return over ``eval_episodes`` episodes (seeded from
+            ``eval_seed``) that counts as solved; eval_trigger: the batch's mean return from which
+            an evaluation is worth its cost.
+        hidden, log_std_init: the policy's (:meth:`EpisodeCollector.new_policy`).
+    """
+
+    env_id: str
+    num_envs: int = 8
+    learning_rate: float = 5e-3
+    gamma: float = 0.99
+    episodes: int = 800
+    target: float = 475.0
+    eval_trigger: float = 400.0
+    eval_episodes: int = 20
+    eval_seed: int = 10_000
+    hidden: tuple[int, ...] = (64, 64)
+    log_std_init: float = 0.0
+
+    def score(self, policy) -> float:
+        """The deterministic mean return of ``policy`` on the evaluation episodes."""
+        return float(np.mean(evaluate(policy, self.env_id, self.eval_episodes, self.eval_seed)))
+
+    def solved(self, policy) -> bool:
+        """Whether ``policy``'s deterministic evaluation reaches the target."""
+        return self.score(policy) >= self.target
+
+
+#: Lab 3's tasks: CartPole (discrete pushes) and the cart-pole with a continuous force.
+REINFORCE_LOOPS = {
+    env_id: ReinforceLoop(env_id)
+    for env_id in ("course/CartPole-v1", "course/CartPoleContinuous-v0")
+}
+
+
+def reinforce_loop(env_id: str) -> ReinforceLoop:
+    """Lab 3's settings for ``env_id`` (one of :data:`REINFORCE_LOOPS`)."""
+    if env_id not in REINFORCE_LOOPS:
+        raise ValueError(
+            f"no REINFORCE loop settings for {env_id!r}: lab 3's tasks are {sorted(REINFORCE_LOOPS)}"
+        )
+    return REINFORCE_LOOPS[env_id]
 
 
 def pendulum_ppo(**changes) -> TrainConfig:

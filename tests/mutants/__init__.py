@@ -32,7 +32,8 @@ def notebook_function(
 
     The solution notebook's setup and solution cells run in order in a fresh namespace (a
     solution cell's source replaced by ``answers[grade_id]`` where given), then ``added`` (a cell the
-    student added, or wrote into a solution cell), then the given cell that defines ``function``.
+    student added, or wrote into a solution cell), then the cell that defines ``function`` (given,
+    or the student's answer when ``answers`` holds one for it).
     Test cells and cells that try or run things are left out. The function is renamed ``name``
     (with docstring ``doc``) so that a failing test can say which mutant it is.
     """
@@ -44,8 +45,8 @@ def notebook_function(
         gid = meta.get("grade_id", "")
         if cell.cell_type != "code" or meta.get("grade") or gid.startswith("try") or gid == "run":
             continue
-        if gid == function:
-            given = cell.source
+        if gid == function:  # the given cell (or the student's loop: its answer replaces it)
+            given = textwrap.dedent(answers.pop(gid, cell.source))
         elif meta.get("solution"):
             cells.append(textwrap.dedent(answers.pop(gid, cell.source)))
         else:
