@@ -11,7 +11,7 @@ other hyperparameters, or several runs of which one is returned.
 How the route is checked (:class:`TrainingRoute` says what the given function does):
 
 1. **The student's functions** are the ones the training function finds by their names in its
-   module, the notebook (``train_reinforce.__globals__["categorical_log_prob"]``), which is where the given
+   module, the notebook (``train_ppo.__globals__["gae"]``), which is where the given
    cell looks them up. While the graded run lasts, each is replaced there by a recorder that calls
    it, counts its calls and keeps a copy of the inputs of the first ones (calls the trainer makes:
    a call from one of the student's functions to another is not counted); the names are put back
@@ -117,7 +117,7 @@ class TrainingRoute:
     """What a lab's given training function does.
 
     Attributes:
-        function: its name in the notebook (``"train_reinforce"``).
+        function: its name in the notebook (``"train_ppo"``).
         config: ``config(seed) -> TrainConfig``, the lab's configuration.
         pieces: ``(trainer keyword, the student's function name)`` pairs it hands to the trainer;
             the first is the one the trainer calls once per iteration.
