@@ -59,7 +59,7 @@ DEFAULT_RANDOMIZATION = {
 }
 
 
-def _ppo_defaults() -> dict:
+def _recipe_ppo() -> dict:
     return dict(
         num_envs=32,
         n_steps=64,
@@ -78,9 +78,17 @@ def _ppo_defaults() -> dict:
     )
 
 
+def _nominal_ppo() -> dict:
+    """The recipe's PPO with lecture 6's gamma 0.99 and 600 k steps."""
+    return {**_recipe_ppo(), "gamma": 0.99, "total_timesteps": 600_000}
+
+
 @dataclass
 class BalancerConfig:
     """Everything that defines a balancer training run (saved as JSON beside the policy).
+
+    The defaults are lecture 6's nominal run (:func:`plain_config`): no noise, randomization,
+    history or validation; :func:`robust_config` is the course's recipe.
 
     Attributes:
         name: label in tables and plots.
@@ -109,21 +117,21 @@ class BalancerConfig:
 
     name: str = "balancer"
     reward: str = "tip"
-    history: int = 10
+    history: int = 0
     low_pass: float = 0.01
-    acceleration: bool = True
+    acceleration: bool = False
     max_accel: float = 10.0
     max_velocity: float = 2.0
-    action_noise: float = 0.05
-    observation_noise: tuple = (0.005, 0.001, 0.05, 0.01)
-    randomization: dict = field(default_factory=lambda: dict(DEFAULT_RANDOMIZATION))
+    action_noise: float = 0.0
+    observation_noise: tuple = (0.0, 0.0, 0.0, 0.0)
+    randomization: dict = field(default_factory=dict)
     curriculum: dict | None = field(default_factory=lambda: dataclasses.asdict(CurriculumConfig()))
-    reward_sigma: float = 0.3
+    reward_sigma: float = 0.05
     episode_steps: int = 1000
-    validation_every: int = 50_000
+    validation_every: int = 0
     validation_episodes: int = 32
     validation_tolerance: float = 0.0
-    ppo: dict = field(default_factory=_ppo_defaults)
+    ppo: dict = field(default_factory=_nominal_ppo)
     seed: int = 0
 
     def __post_init__(self):
@@ -207,8 +215,16 @@ def robust_config(**changes) -> BalancerConfig:
     Upkie-like models is within 1% of the best."""
     values = dict(
         name="randomized + history",
+        history=10,
+        acceleration=True,
+        action_noise=0.05,
+        observation_noise=(0.005, 0.001, 0.05, 0.01),
+        randomization=dict(DEFAULT_RANDOMIZATION),
         curriculum=dict(ROBUST_CURRICULUM),
+        reward_sigma=0.3,
+        validation_every=50_000,
         validation_tolerance=0.01,
+        ppo=_recipe_ppo(),
     )
     values.update(changes)
     return BalancerConfig(**values)
@@ -218,18 +234,7 @@ def plain_config(**changes) -> BalancerConfig:
     """The slides' starting point: the same PPO and curriculum on the nominal model, with the
     velocity action, the slides' 5 cm tip kernel and gamma 0.99; no noise, randomization,
     history or validation (lecture 6 builds on it one ingredient at a time)."""
-    ppo = {**_ppo_defaults(), "gamma": 0.99, "total_timesteps": 600_000}
-    values = dict(
-        name="nominal, no history",
-        history=0,
-        acceleration=False,
-        reward_sigma=0.05,
-        ppo=ppo,
-        validation_every=0,
-        action_noise=0.0,
-        observation_noise=(0.0, 0.0, 0.0, 0.0),
-        randomization={},
-    )
+    values = dict(name="nominal, no history")  # the defaults are this run
     values.update(changes)
     return BalancerConfig(**values)
 
