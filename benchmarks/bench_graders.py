@@ -11,8 +11,9 @@ grading), and reports per function:
 
 Every lab's graders are swept except those in ``LEFT_OUT``, whose one grading costs seconds to a
 minute (a swing-up solved, a policy trained, 100 episodes rolled out): thousands of gradings of
-those would take hours, and the table says which they are. Their calibration is measured
-separately (``benchmarks/RESULTS.md``, "Graders: soundness").
+those would take hours, and the table says which they are; those in ``SAMPLED_CHECKS`` are swept
+on their checks that sample alone. Their calibration is measured or derived separately
+(``benchmarks/RESULTS.md``, "Graders: soundness").
 """
 
 from __future__ import annotations
@@ -49,34 +50,51 @@ LEFT_OUT = {
     "grade_run_ppo": "lab 8: trains PPO twice and re-runs both in each grading, about 5 s",
     "grade_study_results": "lab 8: re-runs the study's 3 PPO trainings in each grading, about 20 s",
 }
+#: graders of ``LEFT_OUT`` whose checks that sample are cheap: swept on those checks alone (their
+#: other checks take no random input, so one grading says what every grading would)
+SAMPLED_CHECKS = {
+    "grade_lm_step": (
+        "minimizes the damped model",
+        "fresh systems and limits",
+        "no damping is gauss newton",
+    ),
+}
 
 
 def _graders(lab: str) -> dict:
+    """``{name: (grader, checks to run or None for all)}`` of the graders swept in ``lab``."""
     from course_lib.grading.checks import Grader
 
     module = importlib.import_module(f"graders.{lab}")
-    return {n: g for n, g in vars(module).items() if isinstance(g, Grader) and n not in LEFT_OUT}
+    return {
+        n: (g, SAMPLED_CHECKS.get(n))
+        for n, g in vars(module).items()
+        if isinstance(g, Grader) and (n not in LEFT_OUT or n in SAMPLED_CHECKS)
+    }
 
 
-def sweep(lab: str, n_reference: int, n_mutant: int) -> list[dict]:
-    """One row per (grader, function) of ``lab``: the reference first, then its mutants."""
+def sweep(lab: str, n_reference: int, n_mutant: int, only: tuple[str, ...] = ()) -> list[dict]:
+    """One row per (grader, function) of ``lab``: the reference first, then its mutants;
+    ``only``: these graders (names such as ``grade_lm_step``), if given."""
     from course_lib.grading.soundness import rejection_rate
 
     mutants = importlib.import_module(f"tests.mutants.{lab}").MUTANTS
     rows = []
-    for name, grader in _graders(lab).items():
+    for name, (grader, checks) in _graders(lab).items():
+        if only and name not in only:
+            continue
         for fn, n, kind in [(grader.reference, n_reference, "reference")] + [
             (m, n_mutant, "mutant") for m in mutants.get(name, [])
         ]:
-            report = rejection_rate(grader, fn, n, "all")
+            report = rejection_rate(grader, fn, n, "all", checks=checks)
             row = report.as_dict()
-            row.update(lab=lab, kind=kind)
+            row.update(lab=lab, kind=kind, only_checks=list(checks) if checks else None)
             rows.append(row)
             print(report.format().splitlines()[0], flush=True)
     return rows
 
 
-def run(quick: bool = False, labs: tuple[str, ...] = LABS) -> dict:
+def run(quick: bool = False, labs: tuple[str, ...] = LABS, only: tuple[str, ...] = ()) -> dict:
     """The graders of ``labs`` (default: every lab); ``quick``: 50 gradings of a reference, 20
     of a mutant."""
     unknown = sorted(set(labs) - set(LABS))
@@ -84,7 +102,7 @@ def run(quick: bool = False, labs: tuple[str, ...] = LABS) -> dict:
         raise ValueError(f"bench graders: unknown labs {unknown}; known: {list(LABS)}")
     n_ref, n_mut = (50, 20) if quick else (N_REFERENCE, N_MUTANT)
     start = time.perf_counter()
-    rows = [row for lab in labs for row in sweep(lab, n_ref, n_mut)]
+    rows = [row for lab in labs for row in sweep(lab, n_ref, n_mut, only)]
     return {
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "quick": quick,
@@ -96,8 +114,12 @@ def run(quick: bool = False, labs: tuple[str, ...] = LABS) -> dict:
             "no_reference_rejected": all(
                 r["full_marks"] == r["gradings"] for r in rows if r["kind"] == "reference"
             ),
+            # a mutant swept on a grader's sampling checks alone may be left to its other,
+            # deterministic checks (tests/test_graders.py): those rows do not count here
             "every_mutant_rejected_in_99_percent": all(
-                r["full_marks_rate"] <= 0.01 for r in rows if r["kind"] == "mutant"
+                r["full_marks_rate"] <= 0.01
+                for r in rows
+                if r["kind"] == "mutant" and not r.get("only_checks")
             ),
         },
     }
@@ -132,10 +154,13 @@ def main(argv: list[str] | None = None) -> int:
         "--labs", nargs="+", default=list(LABS), help="labs to sweep (default: all)"
     )
     parser.add_argument(
+        "--graders", nargs="+", default=(), help="only these graders (e.g. grade_lm_step)"
+    )
+    parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "graders.json"
     )
     args = parser.parse_args(argv)
-    results = run(args.quick, tuple(args.labs))
+    results = run(args.quick, tuple(args.labs), tuple(args.graders))
     print(format_table(results))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2, default=str))

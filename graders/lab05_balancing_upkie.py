@@ -18,7 +18,7 @@ from course_lib.grading.lab05_balancing_upkie import (
     check_design_transfers,
 )
 from course_lib.robots import components, rewards
-from course_lib.robots.pipeline import BalancerConfig, plain_config
+from course_lib.robots.pipeline import DEFAULT_RANDOMIZATION, BalancerConfig, plain_config
 
 # ----------------------------------------------------------------------------------------------
 # Reference implementations (the library's)
@@ -34,14 +34,7 @@ def reference_design() -> BalancerConfig:
     start = plain_config()
     return start.replace(
         # what the robot does that the model does not: randomize the model around the gap...
-        randomization={
-            "body_mass": (0.8, 1.2),
-            "leg_length": (0.55, 1.15),
-            "wheel_radius": (0.9, 1.1),
-            "actuator_time_constant": (0.5, 2.0),
-            "ground_damping": (0.5, 3.0),
-            "delay": (0.0, 3.0),
-        },
+        randomization=dict(DEFAULT_RANDOMIZATION),
         action_noise=0.05,
         observation_noise=(0.005, 0.001, 0.05, 0.01),
         # ...let the policy see its recent commands, and command an acceleration, not a jump

@@ -476,12 +476,16 @@ def test_bench_graders_sweeps_every_grader_and_mutant_of_a_lab():
 
 def test_bench_graders_sweeps_every_lab_and_names_what_it_leaves_out():
     """Every lab is swept by default; an unknown lab is refused by name; the graders too costly
-    to sweep are left out by name, and only those."""
+    to sweep are left out by name, and only those, but for the ones swept on their sampling
+    checks alone (checks that exist)."""
     from benchmarks import bench_graders
 
     assert set(bench_graders.LABS) == {p.name for p in (ROOT / "solutions").iterdir() if p.is_dir()}
     with pytest.raises(ValueError, match="lab99"):
         bench_graders.run(quick=True, labs=("lab99_nothing",))
     swept = {n for lab in bench_graders.LABS for n in bench_graders._graders(lab)}
-    assert not swept & set(bench_graders.LEFT_OUT)
+    assert swept & set(bench_graders.LEFT_OUT) == set(bench_graders.SAMPLED_CHECKS)
+    lab07 = bench_graders._graders("lab07_trajectory_optimization")
+    grader, checks = lab07["grade_lm_step"]
+    assert set(checks) < {c.name for c in grader.checks}
     assert {"grade_discounted_return", "grade_gae", "grade_tip_reward"} <= swept
