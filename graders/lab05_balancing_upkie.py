@@ -10,8 +10,8 @@ import numpy as np
 from course_lib.grading import lab05_balancing_upkie as public
 from course_lib.grading.checks import CheckFailed, assert_close, fresh_rng
 from course_lib.grading.lab05_balancing_upkie import (
+    CHECK_ROBOTS,
     RANGES,
-    STATE_SEEDS,
     _draw,
     _history_inputs,
     _random_obs,
@@ -30,14 +30,16 @@ reference_sample_randomization = components.sample_randomization
 
 
 def reference_design() -> BalancerConfig:
-    """The reference design: lecture 7's recipe, written out from lecture 6's starting point."""
+    """The reference design: lecture 7's recipe written out from lecture 6's starting point,
+    with the crooked IMU's bias randomized over a range wider than the robot's 0.06 rad."""
     start = plain_config()
     return start.replace(
         # what the robot does that the model does not: randomize the model around the gap...
-        randomization=dict(DEFAULT_RANDOMIZATION),
+        # ...and the IMU's mounting: the policy must not take the pitch reading's zero for upright
+        randomization={**DEFAULT_RANDOMIZATION, "pitch_bias": (-0.08, 0.08)},
         action_noise=0.05,
         observation_noise=(0.005, 0.001, 0.05, 0.01),
-        # ...let the policy see its recent commands, and command an acceleration, not a jump
+        # let the policy see its recent commands, and command an acceleration, not a jump
         history=10,
         acceleration=True,
         # stay near the start: a 0.3 m tip kernel that a 1 s horizon can see
@@ -122,5 +124,5 @@ def uses_a_generator_it_is_given(student):
 
 
 @grade_design.check(points=2, hidden=True, time_limit=300)
-def keeps_it_up_from_other_initial_states(student):
-    check_design_transfers(student, STATE_SEEDS[1])
+def keeps_the_other_crooked_upkie_up_from_other_states(student):
+    check_design_transfers(student, *CHECK_ROBOTS[1])

@@ -18,6 +18,7 @@ from course_lib.envs.wrappers import (
     LowPassAction,
     ObservationHistory,
     ObservationNoise,
+    ObservationOffset,
     RescaleAction,
 )
 from course_lib.robots import wrappers as robot_wrappers
@@ -37,6 +38,7 @@ def test_every_wrapper_runs_on_single_and_batched_envs():
     makers = [
         lambda e: ActionNoise(e, 0.1, seed=0),
         lambda e: ObservationNoise(e, 0.01, seed=0),
+        lambda e: ObservationOffset(e, [0.05, 0.0, 0.0, 0.0]),
         lambda e: LowPassAction(e, 0.05),
         lambda e: ObservationHistory(e, 3),
         lambda e: AccelerationAction(e),
@@ -108,6 +110,17 @@ def test_noise_is_seeded_and_has_the_right_scale():
     assert np.std(a - state) == pytest.approx(0.1, rel=0.1)
 
 
+def test_observation_offset_shifts_what_the_policy_sees_not_the_state():
+    env = ObservationOffset(_batched(3), [0.05, 0.0, 0.0, 0.0])
+    obs, info = env.reset(seed=0)
+    np.testing.assert_allclose(obs - info["state"], [[0.05, 0, 0, 0]] * 3, atol=1e-6)
+    for _ in range(30):  # through autoresets too
+        obs, _, _, _, info = env.step(np.zeros((3, 1), dtype=np.float32))
+        np.testing.assert_allclose(obs - info["state"], [[0.05, 0, 0, 0]] * 3, atol=1e-6)
+    with pytest.raises(ValueError, match="shape"):
+        ObservationOffset(_single(), [0.05, 0.0])
+
+
 def test_domain_randomization_per_env_and_per_episode():
     venv = DomainRandomization(_batched(64), {"leg_length": 0.2, "body_mass": 0.1}, seed=0)
     venv.reset(seed=0)
@@ -169,6 +182,7 @@ def test_batched_history_survives_autoreset():
 WRAPPER_ARGS = {
     ActionNoise: (0.1,),
     ObservationNoise: (0.01,),
+    ObservationOffset: ([0.05, 0.0, 0.0, 0.0],),
     LowPassAction: (0.05,),
     ObservationHistory: (3,),
     AccelerationAction: (),

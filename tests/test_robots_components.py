@@ -103,6 +103,29 @@ def test_randomization_draws_per_env_parameters_and_delays_reproducibly():
     assert l1.min() >= 0.29 and l1.max() <= 0.87 and set(d1) <= {0, 1, 2, 3}
 
 
+def test_randomized_pitch_bias_is_per_env_and_per_episode_and_only_in_the_observation():
+    """The bias shifts the observed pitch by a constant drawn at each (auto)reset; the other
+    entries and the true state (``info["state"]``, what rewards read) are untouched; at level 0
+    there is no bias."""
+    env = Randomization(make_vec(16, max_episode_steps=5), {"pitch_bias": (-0.08, 0.08)}, seed=0)
+    obs, info = env.reset(seed=3)
+    bias = obs[:, 0] - info["state"][:, 0]
+    np.testing.assert_allclose(bias, env.biases, atol=1e-6)
+    assert np.abs(bias).max() <= 0.08 and np.ptp(bias) > 0.05  # per env, within the range
+    np.testing.assert_allclose(obs[:, 1:], info["state"][:, 1:], atol=1e-6)
+    for _ in range(5):
+        obs, _, _, truncated, info = env.step(np.zeros((16, 1), dtype=np.float32))
+        np.testing.assert_allclose(obs[:, 0] - info["state"][:, 0], bias, atol=1e-6)
+    assert truncated.all()
+    obs, _, _, _, info = env.step(np.zeros((16, 1), dtype=np.float32))  # the autoreset
+    new = obs[:, 0] - info["state"][:, 0]
+    assert not np.allclose(new, bias)  # a new episode draws a new bias
+    np.testing.assert_allclose(new, env.biases, atol=1e-6)
+    flat = Randomization(make_vec(4), {"pitch_bias": (-0.08, 0.08)}, seed=0, level=0.0)
+    obs, info = flat.reset(seed=0)
+    np.testing.assert_allclose(obs, info["state"], atol=1e-6)
+
+
 def test_delay_holds_back_the_command():
     env = Randomization(make_vec(1), {"delay": (2.0, 2.99)}, seed=0)
     env.reset(seed=0)

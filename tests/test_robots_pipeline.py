@@ -59,6 +59,21 @@ def test_training_env_and_robot_env_agree_on_spaces():
     robot.close()
 
 
+def test_a_crooked_robot_shows_the_policy_a_biased_pitch_and_is_judged_on_the_true_state():
+    """``pitch_bias`` (lab 5's robot) shifts only what the policy observes: the history of the
+    deployed wrappers holds the biased pitch; ``info["state"]`` stays the true one."""
+    config = plain_config(history=2)
+    for env_id in (UPKIE_LIKE, PYBULLET):
+        robot = make_robot_env(config, env_id, pitch_bias=0.06)
+        state = np.array([0.1, 0.0, 0.0, 0.0])
+        obs, info = robot.reset(seed=0, options={"state": state})
+        for _ in range(3):
+            assert obs[-5] == pytest.approx(info["state"][0] + 0.06, abs=1e-5), env_id
+            np.testing.assert_allclose(obs[-4:-1], info["state"][1:], atol=1e-5)
+            obs, _, _, _, info = robot.step(np.zeros(1, dtype=np.float32))
+        robot.close()
+
+
 def test_initial_states_are_seeded_and_bounded():
     a, b = initial_states(50, 0), initial_states(50, 0)
     np.testing.assert_array_equal(a, b)

@@ -247,6 +247,32 @@ class ObservationNoise(BatchedWrapper):
         return out
 
 
+class ObservationOffset(BatchedWrapper):
+    """Add a constant ``offset`` (obs_dim,) to every observation: a miscalibrated sensor, such as
+    an IMU mounted a few degrees off (``offset = [0.05, 0, 0, 0]`` rad on Upkie's pitch)."""
+
+    def __init__(self, env, offset):
+        offset = np.asarray(offset, dtype=np.float32)
+        if not np.isfinite(offset).all():
+            raise ValueError(f"ObservationOffset: offset must be finite, got {offset}")
+        self.offset = offset
+        super().__init__(env)
+
+    def bind(self, n, obs_space, act_space):
+        if self.offset.shape != obs_space.shape:
+            raise ValueError(
+                f"ObservationOffset: offset of shape {self.offset.shape} for observations of "
+                f"shape {obs_space.shape}"
+            )
+        return super().bind(n, obs_space, act_space)
+
+    def on_reset(self, obs, mask):
+        return (np.asarray(obs) + self.offset).astype(np.float32)
+
+    def observe(self, obs, action, fresh):
+        return (np.asarray(obs) + self.offset).astype(np.float32)
+
+
 class LowPassAction(BatchedWrapper):
     """First-order low-pass filter: ``y <- y + (dt / (T + dt)) (a - y)``, ``y = 0`` at reset.
 

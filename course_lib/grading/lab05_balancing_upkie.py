@@ -12,12 +12,15 @@ Graded functions (their names in the lab notebook):
   noise, randomization, curriculum), without lecture 7's ``robust_config`` (:data:`RECIPE`).
   The grader trains it (the library's pieces, seed :data:`DESIGN_SEED`, the lab's budget:
   :data:`NOT_A_DESIGN`) and requires that at least ``SHARE`` of 10 seeded PyBullet episodes stay
-  up 10 s and end within 0.5 m of their start, from the public states, then (hidden) from 10
-  others. The student submits a configuration, never a policy: no policy trained by another
-  route can reach the check. Calibration: the check has no random input (fixed states, a fixed
-  training seed, deterministic training and simulation on a machine), so a design passes or
-  fails every grading alike; what the reference design does at other training seeds is measured
-  in ``benchmarks/RESULTS.md`` ("Lab 5: the reference design").
+  up 10 s and end within 0.5 m of their start, on the lab's robot: a PyBullet Upkie whose IMU
+  is mounted crooked, its pitch reading :data:`PITCH_BIAS` rad off one way (public check), then
+  the other way, from 10 other states (hidden). Lecture 7's recipe keeps that robot up but
+  leans on the wrong angle and rolls away: no copy of it passes. The student submits a
+  configuration, never a policy: no policy trained by another route can reach the check.
+  Calibration: the check has no random input (fixed states, a fixed training seed,
+  deterministic training and simulation on a machine), so a design passes or fails every
+  grading alike; what the reference design and the recipe do at other training seeds is
+  measured in ``benchmarks/RESULTS.md`` ("Lab 5: the reference design").
 """
 
 from __future__ import annotations
@@ -177,6 +180,11 @@ def different_seeds_different_draws(student):
 
 #: initial-state seeds of the public and the hidden check (10 episodes each)
 STATE_SEEDS = (100, 200)
+#: the lab's robot: its pitch reads this many rad off (3.4 degrees), + on the public check's
+#: robot, - on the hidden one's (the true state judges the episode)
+PITCH_BIAS = 0.06
+#: the robot of each check: (initial-state seed, pitch bias in rad)
+CHECK_ROBOTS = ((STATE_SEEDS[0], PITCH_BIAS), (STATE_SEEDS[1], -PITCH_BIAS))
 #: the training seed of every grading (training is deterministic for a seed on a machine)
 DESIGN_SEED = 0
 #: the lab's budget and how a run is judged, the same for every design: the grader sets these
@@ -224,21 +232,24 @@ def last_design_run():
     return next(iter(_RUNS.values()), None)
 
 
-def check_design_transfers(student, seed: int):
+def check_design_transfers(student, seed: int, pitch_bias: float):
     """At least ``SHARE`` of ``EPISODES`` PyBullet episodes from the states of ``seed`` up 10 s
-    and within 0.5 m of the start."""
+    and within 0.5 m of the start, on the Upkie whose pitch reads ``pitch_bias`` rad off."""
     balancer, _, transfers = design_run(student)
     passed, result, message = check_transfer(
-        balancer.policy, balancer.config, EPISODES, seed, share=SHARE
+        balancer.policy, balancer.config, EPISODES, seed, share=SHARE, pitch_bias=pitch_bias
     )
-    transfers[seed] = result
+    transfers[(seed, pitch_bias)] = result
     if not passed:
-        raise CheckFailed(f"your design, trained at seed {DESIGN_SEED}: {message}")
+        raise CheckFailed(
+            f"your design, trained at seed {DESIGN_SEED}, on the Upkie whose pitch reads "
+            f"{pitch_bias:+.2f} rad off: {message}"
+        )
 
 
 grade_design = Grader("design", outcome=True, lab=LAB, hidden_points=2, off_limits=RECIPE)
 
 
 @grade_design.check(points=4, time_limit=300)
-def keeps_the_pybullet_upkie_up_and_near_its_start(student):
-    check_design_transfers(student, STATE_SEEDS[0])
+def keeps_the_crooked_upkie_up_and_near_its_start(student):
+    check_design_transfers(student, *CHECK_ROBOTS[0])

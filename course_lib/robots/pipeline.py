@@ -31,6 +31,7 @@ from course_lib.envs.wrappers import (
     ActionDelay,
     ActionNoise,
     ObservationNoise,
+    ObservationOffset,
     RescaleAction,
 )
 from course_lib.rl.checkpoint import load_policy, save_policy
@@ -316,13 +317,20 @@ def make_validation_env(
 
 
 def make_robot_env(
-    config: BalancerConfig, env_id: str = "course/UpkiePyBullet-v0", delay: int = 0, **kwargs
+    config: BalancerConfig,
+    env_id: str = "course/UpkiePyBullet-v0",
+    delay: int = 0,
+    pitch_bias: float = 0.0,
+    **kwargs,
 ):
     """A single env (default: the PyBullet Upkie) behind the policy's deployed wrappers;
-    ``delay > 0`` holds every command back that many control steps (a laggy robot)."""
+    ``delay > 0`` holds every command back that many control steps (a laggy robot);
+    ``pitch_bias`` (rad) is added to the observed pitch (an IMU mounted that far off)."""
     env = gym.make(env_id, **kwargs)
     if delay > 0:
         env = ActionDelay(env, delay)
+    if pitch_bias:
+        env = ObservationOffset(env, [pitch_bias, 0.0, 0.0, 0.0])
     env = add_deploy_wrappers(env, config)
     return _add_history(env, config, push_history)
 

@@ -103,13 +103,15 @@ def run_episodes(
     show_progress: bool | None = None,
     delay: int = 0,
     max_failures: int | None = None,
+    pitch_bias: float = 0.0,
 ) -> TransferResult:
     """Run the deterministic policy from each initial state (one env, one episode at a time);
-    ``delay``: command delay in steps added on the robot's side; ``max_failures``: stop early
+    ``delay``: command delay in steps added on the robot's side; ``pitch_bias``: offset in rad
+    of the robot's pitch reading; ``max_failures``: stop early
     once more episodes than that have failed, fallen or ended beyond the drift bound (the result
     then holds fewer episodes)."""
     kwargs = {"render_mode": "rgb_array"} if frame_every else {}
-    env = make_robot_env(config, env_id, delay=delay, **kwargs)
+    env = make_robot_env(config, env_id, delay=delay, pitch_bias=pitch_bias, **kwargs)
     up, lengths, drift, far_all, frames, pitch = [], [], [], [], [], []
     failures = 0
     try:
@@ -156,14 +158,25 @@ def run_episodes(
 
 
 def check_transfer(
-    policy, config: BalancerConfig, episodes: int, seed: int, share: float = 0.8
+    policy,
+    config: BalancerConfig,
+    episodes: int,
+    seed: int,
+    share: float = 0.8,
+    pitch_bias: float = 0.0,
 ) -> tuple[bool, TransferResult, str]:
     """Lab 5's transfer check: at least ``share`` of ``episodes`` seeded PyBullet episodes up
-    10 s **and** within the drift bound. Stops as soon as the check is lost; returns
-    ``(passed, result, message)`` (the message says how many episodes fell or drifted)."""
+    10 s **and** within the drift bound (on a robot whose pitch reads ``pitch_bias`` rad off).
+    Stops as soon as the check is lost; returns ``(passed, result, message)`` (the message says
+    how many episodes fell or drifted)."""
     allowed = int(round(episodes * (1 - share)))
     result = run_episodes(
-        policy, config, initial_states(episodes, seed), show_progress=False, max_failures=allowed
+        policy,
+        config,
+        initial_states(episodes, seed),
+        show_progress=False,
+        max_failures=allowed,
+        pitch_bias=pitch_bias,
     )
     fell = int((~result.up).sum())
     drifted = int((result.up & ~result.success).sum())
@@ -201,12 +214,17 @@ def trace_episode(
 
 
 def run_batched(
-    policy, config: BalancerConfig, states: np.ndarray, steps: int = 2000, delay: int = 0
+    policy,
+    config: BalancerConfig,
+    states: np.ndarray,
+    steps: int = 2000,
+    delay: int = 0,
+    pitch_bias: float = 0.0,
 ):
     """:func:`run_episodes` on the batched ``course/UpkieLike-v0``: all episodes side by side."""
     import gymnasium as gym
 
-    from course_lib.envs.wrappers import ActionDelay
+    from course_lib.envs.wrappers import ActionDelay, ObservationOffset
     from course_lib.robots.pipeline import _add_history, add_deploy_wrappers
 
     n = len(states)
@@ -215,6 +233,8 @@ def run_batched(
     )
     if delay > 0:
         env = ActionDelay(env, delay)
+    if pitch_bias:
+        env = ObservationOffset(env, [pitch_bias, 0.0, 0.0, 0.0])
     env = _add_history(add_deploy_wrappers(env, config), config, None)
     obs, _ = env.reset(seed=0, options={"state": states})
     running, fell = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
@@ -250,8 +270,8 @@ def _worker(args):
     torch.set_num_threads(1)
     import course_lib  # noqa: F401  (registers the environments in the child)
 
-    policy, config, states, env_id, steps, delay = args
-    return run_episodes(policy, config, states, env_id, steps, show_progress=False, delay=delay)
+    policy, config, states, env_id, steps, robot = args
+    return run_episodes(policy, config, states, env_id, steps, show_progress=False, **robot)
 
 
 def evaluate_transfer(
@@ -264,11 +284,14 @@ def evaluate_transfer(
     processes: int = 1,
     show_progress: bool | None = None,
     delay: int = 0,
+    pitch_bias: float = 0.0,
 ) -> TransferResult:
     """Share of ``n_episodes`` seeded episodes in which ``policy`` keeps ``env_id`` up.
 
-    ``delay``: command delay (steps) added on the robot's side. ``processes > 1`` splits the episodes over worker processes (PyBullet allows one robot per
-    process); the result does not depend on it.
+    ``delay``: command delay (steps) added on the robot's side; ``pitch_bias``: offset (rad) of
+    the robot's pitch reading (the success is judged on the true state). ``processes > 1``
+    splits the episodes over worker processes (PyBullet allows one robot per process); the
+    result does not depend on it.
     """
     if n_episodes < 1 or processes < 1:
         raise ValueError(
@@ -276,15 +299,16 @@ def evaluate_transfer(
         )
     states = initial_states(n_episodes, seed)
     if env_id == UPKIE_LIKE:
-        return run_batched(policy, config, states, steps, delay)
+        return run_batched(policy, config, states, steps, delay, pitch_bias)
+    robot = {"delay": delay, "pitch_bias": pitch_bias}
     if processes == 1:
         return run_episodes(
-            policy, config, states, env_id, steps, show_progress=show_progress, delay=delay
+            policy, config, states, env_id, steps, show_progress=show_progress, **robot
         )
     import multiprocessing as mp
 
     chunks = np.array_split(np.arange(n_episodes), processes)
-    jobs = [(policy, config, states[c], env_id, steps, delay) for c in chunks if len(c)]
+    jobs = [(policy, config, states[c], env_id, steps, robot) for c in chunks if len(c)]
     with mp.get_context("spawn").Pool(len(jobs)) as pool:
         parts = pool.map(_worker, jobs)
     return TransferResult(

@@ -25,8 +25,12 @@ from course_lib.envs.wrappers import (
 )
 from course_lib.robots.components import low_pass_step, push_history, sample_randomization
 
-#: Where each randomized quantity sits when the randomization level is 0 (factors: 1, delay: 0).
+#: The randomized quantities that are not factors on a model parameter: the control delay (in
+#: steps) and the pitch sensor's bias (in rad, added to the observed pitch). At randomization
+#: level 0 both are 0; the factors are 1.
 DELAY = "delay"
+PITCH_BIAS = "pitch_bias"
+_ADDITIVE = (DELAY, PITCH_BIAS)
 
 
 class History(ObservationHistory):
@@ -82,13 +86,15 @@ class LowPass(LowPassAction):
 
 
 class Randomization(BatchedWrapper):
-    """Domain randomization of an Upkie-like model: parameters and control delay, per env.
+    """Domain randomization of an Upkie-like model: parameters, control delay and pitch bias, per env.
 
     Args:
         env: a ``course/UpkieLike-v0`` env, single or batched.
         ranges: ``{parameter: (low, high)}`` factors on the nominal ``UpkieParams`` values
             (``body_mass``, ``leg_length``, ``wheel_radius``, ``actuator_time_constant``, ...),
-            and optionally ``"delay": (low, high)`` in control steps (rounded down).
+            optionally ``"delay": (low, high)`` in control steps (rounded down), and
+            ``"pitch_bias": (low, high)`` in rad, a constant added to the observed pitch for the
+            whole episode (a miscalibrated IMU; the reward still sees the true state).
         sampler: ``sampler(ranges, n, rng) -> {name: (n,)}``
             (default :func:`~course_lib.robots.components.sample_randomization`).
         seed: seed of the generator (``reset(seed=s)`` reseeds it from ``s``).
@@ -97,7 +103,7 @@ class Randomization(BatchedWrapper):
 
     The parameters go to the env through ``reset(options={"param_sampler": ...})`` (the
     environment contract); the env calls the sampler for each env that starts an episode. The
-    delay is this wrapper's own memory (a delay line on the actions).
+    delay (a delay line on the actions) and the bias are this wrapper's own memory.
     """
 
     def __init__(
@@ -106,7 +112,7 @@ class Randomization(BatchedWrapper):
         for name, (low, high) in ranges.items():
             if not low <= high:
                 raise ValueError(f"Randomization: range of {name!r} has low > high")
-            if name != DELAY and low <= 0:
+            if name not in _ADDITIVE and low <= 0:
                 raise ValueError(f"Randomization: factors of {name!r} must be positive")
             if name == DELAY and low < 0:
                 raise ValueError("Randomization: the delay must be >= 0 steps")
@@ -117,10 +123,11 @@ class Randomization(BatchedWrapper):
         super().__init__(env)
 
     def bind(self, n, obs_space, act_space):
-        names = [k for k in self.ranges if k != DELAY]
+        names = [k for k in self.ranges if k not in _ADDITIVE]
         self.nominal = nominal_values(self.env, names, "Randomization")
         max_delay = int(self.ranges.get(DELAY, (0, 0))[1])
         self.delays = np.zeros(n, dtype=np.int64)
+        self.biases = np.zeros(n, dtype=np.float32)
         self.line = np.zeros((max_delay + 1, n, *act_space.shape), dtype=act_space.dtype)
         self._starting = np.ones(n, dtype=bool)  # envs whose episode the next draw is for
         return super().bind(n, obs_space, act_space)
@@ -132,7 +139,7 @@ class Randomization(BatchedWrapper):
         """The ranges at the current level (each shrunk toward its nominal point)."""
         out = {}
         for name, (low, high) in self.ranges.items():
-            base = 0.0 if name == DELAY else 1.0
+            base = 0.0 if name in _ADDITIVE else 1.0
             out[name] = (base + self.level * (low - base), base + self.level * (high - base))
         return out
 
@@ -150,6 +157,8 @@ class Randomization(BatchedWrapper):
             v = np.asarray(draws[name], dtype=np.float64).reshape(k)
             if name == DELAY:
                 self.delays[self._starting] = np.floor(v).astype(np.int64)
+            elif name == PITCH_BIAS:
+                self.biases[self._starting] = v
             else:
                 values[name] = self.nominal[name] * v
         return values
@@ -158,6 +167,19 @@ class Randomization(BatchedWrapper):
         self._starting = np.ones(self.n, dtype=bool)
         self.line[:] = 0
         return add_param_sampler(options, self.draw)
+
+    def _biased(self, obs):
+        if PITCH_BIAS not in self.ranges:
+            return obs
+        out = np.array(obs, dtype=np.float32)
+        out[:, 0] += self.biases
+        return out
+
+    def on_reset(self, obs, mask):
+        return self._biased(obs)  # the env drew the new episodes' biases during its reset
+
+    def observe(self, obs, action, fresh):
+        return self._biased(obs)
 
     def act(self, action, fresh):
         if fresh.any():

@@ -3,7 +3,7 @@
 import numpy as np
 
 from course_lib.robots import components, rewards
-from course_lib.robots.pipeline import TrainedBalancer, plain_config
+from course_lib.robots.pipeline import DEFAULT_RANDOMIZATION, TrainedBalancer, plain_config
 
 
 def tip_with_cos(obs, leg_length=0.58, sigma=0.05):
@@ -92,6 +92,23 @@ def design_the_nominal_run():
     return plain_config()
 
 
+def design_lecture_7_recipe():
+    """Lecture 7's recipe copied value by value (not called): it transfers to the calibrated
+    PyBullet Upkie, but on the lab's crooked one it balances on the wrong angle and rolls away."""
+    start = plain_config()
+    return start.replace(
+        randomization=dict(DEFAULT_RANDOMIZATION),
+        action_noise=0.05,
+        observation_noise=(0.005, 0.001, 0.05, 0.01),
+        history=10,
+        acceleration=True,
+        reward_sigma=0.3,
+        ppo={**start.ppo, "gamma": 0.995},
+        curriculum={**start.curriculum, "init_pitch_rate": 0.4},
+        validation_tolerance=0.01,
+    )
+
+
 def design_returns_a_trained_balancer():
     """Submits a policy instead of a configuration: another route to the outcome."""
     return TrainedBalancer(None, plain_config())
@@ -113,6 +130,7 @@ MUTANTS = {
     ],
     "grade_design": [
         design_the_nominal_run,
+        design_lecture_7_recipe,
         design_returns_a_trained_balancer,
     ],
 }
