@@ -316,6 +316,19 @@ def make_validation_env(
     return _add_history(env, config, push_fn)
 
 
+def add_robot_wrappers(env, config: BalancerConfig, *, delay: int = 0, pitch_bias: float = 0.0):
+    """A robot env (single or batched) as the policy meets it: the robot's own faults, then the
+    policy's deployed wrappers and history. ``delay > 0`` holds every command back that many
+    control steps (a laggy robot); ``pitch_bias`` (rad) is added to the observed pitch (an IMU
+    mounted that far off)."""
+    if delay > 0:
+        env = ActionDelay(env, delay)
+    if pitch_bias:
+        env = ObservationOffset(env, [pitch_bias, 0.0, 0.0, 0.0])
+    env = add_deploy_wrappers(env, config)
+    return _add_history(env, config, push_history)
+
+
 def make_robot_env(
     config: BalancerConfig,
     env_id: str = "course/UpkiePyBullet-v0",
@@ -323,16 +336,10 @@ def make_robot_env(
     pitch_bias: float = 0.0,
     **kwargs,
 ):
-    """A single env (default: the PyBullet Upkie) behind the policy's deployed wrappers;
-    ``delay > 0`` holds every command back that many control steps (a laggy robot);
-    ``pitch_bias`` (rad) is added to the observed pitch (an IMU mounted that far off)."""
-    env = gym.make(env_id, **kwargs)
-    if delay > 0:
-        env = ActionDelay(env, delay)
-    if pitch_bias:
-        env = ObservationOffset(env, [pitch_bias, 0.0, 0.0, 0.0])
-    env = add_deploy_wrappers(env, config)
-    return _add_history(env, config, push_history)
+    """A single env (default: the PyBullet Upkie) behind :func:`add_robot_wrappers`."""
+    return add_robot_wrappers(
+        gym.make(env_id, **kwargs), config, delay=delay, pitch_bias=pitch_bias
+    )
 
 
 def train_balancer(

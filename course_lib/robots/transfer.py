@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from course_lib.robots.pipeline import BalancerConfig, make_robot_env
+from course_lib.robots.pipeline import BalancerConfig, add_robot_wrappers, make_robot_env
 from course_lib.viz.progress import progress
 
 PYBULLET = "course/UpkiePyBullet-v0"
@@ -224,18 +224,11 @@ def run_batched(
     """:func:`run_episodes` on the batched ``course/UpkieLike-v0``: all episodes side by side."""
     import gymnasium as gym
 
-    from course_lib.envs.wrappers import ActionDelay, ObservationOffset
-    from course_lib.robots.pipeline import _add_history, add_deploy_wrappers
-
     n = len(states)
     env = gym.make_vec(
         UPKIE_LIKE, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=steps
     )
-    if delay > 0:
-        env = ActionDelay(env, delay)
-    if pitch_bias:
-        env = ObservationOffset(env, [pitch_bias, 0.0, 0.0, 0.0])
-    env = _add_history(add_deploy_wrappers(env, config), config, None)
+    env = add_robot_wrappers(env, config, delay=delay, pitch_bias=pitch_bias)
     obs, _ = env.reset(seed=0, options={"state": states})
     running, fell = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
     lengths, drift, far = np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n)
