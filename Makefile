@@ -10,7 +10,7 @@ SOURCES := $(wildcard course_lib graders tests benchmarks lectures solutions lab
 export MPLBACKEND := Agg
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test lint format clean site git-filter browser edition-check sandbox-tool student-jupyter
+.PHONY: demo test test-second-cpu lint format clean site git-filter browser edition-check sandbox-tool student-jupyter
 
 # `course autograde` runs each submission in bubblewrap: install it where we can (root with
 # apt-get, as in CI), else say so and carry on (students never need it). Order-only: checking is
@@ -77,6 +77,14 @@ lint: $(STAMP)
 # Two workers: notebooks and autograding runs spread over both cores.
 test: lint browser
 	$(BIN)/python -m pytest -n 2 --durations=25
+
+# The second CPU path (issue 24): the lectures' claims and the labs' gates again, with numpy and
+# torch on their baseline SIMD kernels (no AVX2/FMA: another `exp`, `tanh` and matmul in the last
+# bits) and BLAS on one thread. A claim or a grade that holds only on one path is a defect.
+SECOND_CPU := ATEN_CPU_CAPABILITY=default NPY_DISABLE_CPU_FEATURES=X86_V3 OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
+
+test-second-cpu: $(STAMP) | sandbox-tool
+	$(SECOND_CPU) $(BIN)/python -m pytest -n 2 -m cpu_paths --durations=10
 
 format: $(STAMP)
 	$(BIN)/ruff format $(SOURCES)

@@ -161,3 +161,39 @@ def test_stored_expectations_compare_up_to_the_last_bits_only():
     assert difference({"k": 1.0}, {"k": 1.0 + 1e-6}) is not None
     assert difference([x], [x[:-1]]) is not None
     assert difference((x, 3), (x, 4)) is not None
+
+
+def test_stored_expectations_are_found_by_their_inputs_not_their_bytes(monkeypatch, tmp_path):
+    """An input whose last bits differ (another CPU's SIMD exp) finds its stored output; another
+    input finds none, and the check says the store is at fault, never the answer."""
+    from course_lib.grading import expectations
+
+    monkeypatch.setattr(expectations, "STORE", tmp_path)
+    grader = Grader("exp_sum", lab="lab_test", reference=lambda x: float(np.exp(x).sum()))
+
+    @grader.check(points=1)
+    def on_fixed_inputs(student):
+        x = np.exp(np.linspace(0.1, 1.0, 17))
+        assert_close(student(x), grader.expected(x), what="sum")
+
+    with expectations.recording({"exp_sum": grader.reference}) as values:
+        grader.evaluate(grader.reference, "public", own_work=False)
+    expectations.write_store("lab_test", values)
+    x = np.exp(np.linspace(0.1, 1.0, 17))
+    with expectations.stored_only():
+        assert expectations.lookup(grader, (np.nextafter(x, 0),), {}, None) == pytest.approx(
+            float(np.exp(x).sum())
+        )
+        with pytest.raises(expectations.ExpectationMissing):
+            expectations.lookup(grader, (x + 1e-3,), {}, None)
+
+        def shifted(student):
+            y = np.exp(np.linspace(0.1, 1.0, 17)) + 1e-3
+            assert_close(student(y), grader.expected(y), what="sum")
+
+        grader.checks.append(grader.checks[0].__class__("shifted inputs", 1.0, shifted))
+        results = grader.evaluate(grader.reference, "public", own_work=False)
+    assert [r.passed for r in results] == [True, False]
+    assert results[1].unchecked and "no fault of your answer" in results[1].message
+    assert "[NOT CHECKED] shifted inputs" in format_report("exp_sum", results)
+    expectations._loaded.pop("lab_test", None)

@@ -130,6 +130,7 @@ def test_test_cells_are_self_contained_and_worth_their_graders(lab):
             assert not getattr(public, n).select("hidden"), f"{n}: hidden checks in the edition"
 
 
+@pytest.mark.cpu_paths
 @pytest.mark.parametrize("lab", LABS)
 def test_stored_expectations_are_current(lab):
     """The public checks' stored outputs equal a fresh recording of the references."""
@@ -137,14 +138,27 @@ def test_stored_expectations_are_current(lab):
 
     fresh = expectations.record_lab(pipeline.instructor_graders(lab, ROOT))
     stored = expectations.load_store(lab)
-    assert set(fresh) == set(stored), f"run 'course release {lab}': keys differ"
-    # Up to the last bits, which depend on the CPU (numpy's SIMD exp): a recording made on
-    # another machine is current if it agrees to 1e-9.
-    for key, value in fresh.items():
-        assert expectations.difference(value, stored[key]) is None, (
-            key,
-            expectations.difference(value, stored[key]),
-        )
+    # Inputs are matched within 1e-9 and outputs compared to 1e-9, never by their bytes: a
+    # recording made on another CPU (another SIMD exp, another sum order) is current.
+    problems = expectations.drift(fresh, stored)
+    assert not problems, f"run 'course release {lab}': " + "; ".join(problems[:10])
+
+
+@pytest.mark.cpu_paths
+@pytest.mark.parametrize("lab", LABS)
+def test_references_pass_their_public_checks_from_the_store(lab):
+    """Each reference earns every public point against the *stored* outputs (what a student's
+    self-check compares with), on this machine's CPU path: CI runs this on two."""
+    from course_lib.grading import expectations
+
+    expectations._loaded.pop(lab, None)
+    for name, grader in pipeline.instructor_graders(lab, ROOT).items():
+        if grader.outcome:
+            continue
+        with expectations.stored_only():
+            results = grader.evaluate(grader.reference, "public", own_work=False)
+        failed = [f"{r.name}: {r.message}" for r in results if not r.passed]
+        assert not failed, f"{lab}.{name}: {failed}"
 
 
 def read_grades(path: Path) -> dict[str, dict]:
@@ -223,6 +237,7 @@ def grade_solution_and_release(lab: str, tmp: Path) -> tuple[dict, Path]:
 
 
 @pytest.mark.slow
+@pytest.mark.cpu_paths
 @pytest.mark.parametrize("lab", LABS)
 def test_solution_earns_full_marks_cleanly_and_release_zero(lab, tmp_path):
     """Gates c, e and a (for the solution) on one autograding run of the lab."""

@@ -66,6 +66,7 @@ def test_notebook_is_committed_clean(path):
 
 
 @pytest.mark.slow
+@pytest.mark.cpu_paths
 @pytest.mark.parametrize("path", LECTURES, ids=lambda p: p.name)
 def test_lecture_runs_within_budget(path, testrun_uid):
     budget = budget_of(path)

@@ -135,6 +135,7 @@ class CheckResult:
     message: str = ""
     seconds: float = 0.0
     hidden: bool = False
+    unchecked: bool = False  # the course had no stored expectation: not the answer's fault
 
     @property
     def passed(self) -> bool:
@@ -282,7 +283,10 @@ def run_check(check: Check, student: Callable, grader: str = "") -> CheckResult:
     A check that runs past its limit fails, whether or not the student's code caught the
     interruption.
     """
+    from course_lib.grading.expectations import ExpectationMissing
+
     start = time.perf_counter()
+    unchecked = False
     caught: list[warnings.WarningMessage] = []
     token = _CONTEXT.set(CheckContext(grader, check.name, check.hidden))
     try:
@@ -303,6 +307,9 @@ def run_check(check: Check, student: Callable, grader: str = "") -> CheckResult:
         points, message = 0.0, f"took longer than {check.time_limit:g} s (infinite loop?)"
     except NotImplementedError:
         points, message = 0.0, "not implemented yet (the function raises NotImplementedError)"
+    except ExpectationMissing as error:  # the release's defect, reported as such
+        points, unchecked = 0.0, True
+        message = f"not checked here, through no fault of your answer: {error}"
     except CheckFailed as error:
         points, message = 0.0, str(error)
     except AssertionError as error:
@@ -314,7 +321,13 @@ def run_check(check: Check, student: Callable, grader: str = "") -> CheckResult:
     if caught and points and check.points:
         message = f"passed with warning: {caught[0].message}"
     return CheckResult(
-        check.name, points, check.points, message, time.perf_counter() - start, check.hidden
+        check.name,
+        points,
+        check.points,
+        message,
+        time.perf_counter() - start,
+        check.hidden,
+        unchecked,
     )
 
 
@@ -396,7 +409,7 @@ def format_report(
         )
     lines = [head]
     for r in results:
-        mark = "PASS" if r.passed else "FAIL"
+        mark = "PASS" if r.passed else "NOT CHECKED" if r.unchecked else "FAIL"
         line = f"  [{mark}] {r.name} ({r.points:g}/{r.max_points:g})"
         if r.message:
             line += f": {r.message}"

@@ -451,7 +451,7 @@ def case_episodes(case: dict) -> list:
 
 
 def _parameters(policy) -> dict[str, np.ndarray]:
-    return {k: v.detach().numpy().astype(np.float64).copy() for k, v in policy.named_parameters()}
+    return {k: v.detach().numpy().copy() for k, v in policy.named_parameters()}  # float32
 
 
 def step_outcome(fn, case: dict, episodes: list | None = None) -> dict:

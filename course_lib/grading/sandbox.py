@@ -74,6 +74,12 @@ PASS_ENV = (
     "COURSE_GRADING_SEED",  # the submission's grading seed (hidden checks draw from it)
     "COURSE_PROGRESS",
     "PYTHONPATH",  # the repository root, where the instructor's graders package is
+    # which SIMD kernels and how many threads numpy, BLAS and torch use: CI grades on two CPU
+    # paths (the Makefile's test-second-cpu), and the kernel must take the path it is given
+    "ATEN_CPU_CAPABILITY",
+    "NPY_DISABLE_CPU_FEATURES",
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
 )
 
 _uids = itertools.count()
