@@ -14,7 +14,6 @@ nothing is written inside the repository except by :func:`release` (into ``labs/
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import html
 import os
@@ -32,6 +31,7 @@ import nbformat
 
 from course_lib.grading import markers
 from course_lib.grading.checks import OVERRUN_EXIT_CODE, OVERRUN_MARKER
+from course_lib.grading.spreadsheet import read_rows, write_csv
 
 INTERNAL_STUDENT = "student"  # the id used inside each private course folder
 
@@ -609,8 +609,7 @@ def recorded_seeds(grades_csv: Path) -> dict[str, int]:
     """``{student: seed}`` from a previous run's ``grades.csv`` (for a reproducible regrade)."""
     if not Path(grades_csv).is_file():
         raise PipelineError(f"{grades_csv} does not exist")
-    with open(grades_csv, newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = read_rows(Path(grades_csv))
     if rows and "seed" not in rows[0]:
         raise PipelineError(f"{grades_csv} has no seed column")
     return {r["student"]: int(r["seed"]) for r in rows if r.get("seed", "").strip()}
@@ -774,7 +773,7 @@ def write_results(grades: list[StudentGrade], spec: LabSpec, out: Path) -> None:
     feedback = out / "feedback"
     feedback.mkdir(exist_ok=True)
     columns = ["student", *spec.grade_cells, "total", "max", "status", "seed", "notes"]
-    _write_csv(
+    write_csv(
         out / "grades.csv",
         columns,
         [
@@ -790,7 +789,7 @@ def write_results(grades: list[StudentGrade], spec: LabSpec, out: Path) -> None:
             for g in grades
         ],
     )
-    _write_csv(
+    write_csv(
         out / "checks.csv",
         ["student", "cell", "function", "part", "check", "points", "max", "message"],
         [
@@ -813,15 +812,6 @@ def write_results(grades: list[StudentGrade], spec: LabSpec, out: Path) -> None:
         page = feedback / f"{safe_name(g.student)}.html"
         if g.feedback_html is not None or not page.is_file():
             page.write_text(feedback_page(g, spec))
-
-
-def _write_csv(path: Path, columns: list[str], rows: list[list]) -> None:
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(columns)
-        writer.writerows(rows)
-    tmp.replace(path)
 
 
 def feedback_page(grade: StudentGrade, spec: LabSpec) -> str:

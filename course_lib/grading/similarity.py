@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import ast
 import builtins
-import csv
 import difflib
 import inspect
 import io
@@ -28,6 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
+
+from course_lib.grading.spreadsheet import write_csv
 
 THRESHOLD = 0.9  # similarity ratio from which a pair is listed
 MIN_TOKENS = 40
@@ -155,8 +156,9 @@ def similarity_report(lab: str, submissions, root: Path, out: Path) -> list[Pair
     library = {g.name: library_sources(g.off_limits) for g in graders.values()}
     pairs = compare(functions, library)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["function", "student", "other", "score"])
-        writer.writerows([p.function, p.student, p.other, f"{p.score:.3f}"] for p in pairs)
+    write_csv(
+        out,
+        ["function", "student", "other", "score"],
+        ([p.function, p.student, p.other, f"{p.score:.3f}"] for p in pairs),
+    )
     return pairs
