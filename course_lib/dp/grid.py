@@ -81,7 +81,8 @@ class Grid:
     def interpolation(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Multilinear interpolation of points ``x`` (``(..., d)``) on the grid.
 
-        Points outside a non-periodic dimension are clamped to its boundary.
+        Points outside a non-periodic dimension are clamped to its boundary (infinities too); a
+        NaN coordinate, or an infinite one on a periodic dimension, raises ``ValueError``.
 
         Returns:
             ``(index, weights)``: ``(..., 2**d)`` int32 flat indices of the corners of the cell
@@ -92,6 +93,14 @@ class Grid:
             raise ValueError(
                 f"Grid.interpolation: points must have shape (..., {self.ndim}), got {x.shape}"
             )
+        if np.isnan(x).any():
+            where = tuple(int(i) for i in np.argwhere(np.isnan(x))[0])
+            raise ValueError(f"Grid.interpolation: point coordinate {where} is NaN")
+        for i in np.flatnonzero(self.periodic):
+            if np.isinf(x[..., i]).any():
+                raise ValueError(
+                    f"Grid.interpolation: a point is infinite along the periodic dimension {i}"
+                )
         batch = x.shape[:-1]
         lower, frac = [], []
         for i, n in enumerate(self.counts):

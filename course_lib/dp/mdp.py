@@ -202,22 +202,57 @@ class FiniteMDP:
             raise ValueError(f"{what} must be finite (found NaN or inf)")
         return V
 
+    def states_never_terminating(self, policy=None) -> np.ndarray:
+        """States ``(m,)`` int from which no terminal state can be reached: by any action
+        (``policy=None``), or by following the deterministic ``policy`` ``(S,)``.
+
+        With a discount of 1 their values are not finite (or not defined): a solver refuses them.
+        """
+        S, A, K = self.next_index.shape
+        if policy is None:
+            src = np.repeat(np.arange(S), A * K)
+            dst, w = self.next_index.reshape(-1), self.weights.reshape(-1)
+        else:
+            policy = self.check_policy(policy)
+            s = np.arange(S)
+            src = np.repeat(s, K)
+            dst, w = self.next_index[s, policy].reshape(-1), self.weights[s, policy].reshape(-1)
+        keep = w > 0
+        src, dst = src[keep], dst[keep]
+        # reverse graph from a virtual source linked to every terminal state
+        rows = np.concatenate([dst, np.full(self.terminal.sum(), S)])
+        cols = np.concatenate([src, np.flatnonzero(self.terminal)])
+        graph = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(S + 1, S + 1))
+        reached = csgraph.breadth_first_order(graph, S, directed=True, return_predecessors=False)
+        return np.setdiff1d(np.arange(S), reached)
+
+    def proper_policy(self) -> np.ndarray:
+        """A deterministic policy ``(S,)`` under which every state reaches a terminal state with
+        probability 1: in each state, an action with a successor one step closer to the terminal
+        states (raises ``ValueError`` if some state cannot reach one at all)."""
+        self._check_terminal_reachable()
+        S, A, K = self.next_index.shape
+        distance = np.full(S, np.inf)
+        distance[self.terminal] = 0.0
+        for d in range(1, S + 1):  # breadth-first, over every (state, action) pair at once
+            succ = np.where(self.weights > 0, distance[self.next_index], np.inf).min(axis=-1)
+            closer = (succ == d - 1) & ~np.isfinite(distance)[:, None]
+            newly = closer.any(axis=1)
+            if not newly.any():
+                break
+            distance[newly] = d
+        succ = np.where(self.weights > 0, distance[self.next_index], np.inf).min(axis=-1)
+        policy = np.argmin(succ, axis=1)  # a successor at distance d - 1 (terminals: any action)
+        return policy.astype(np.int64)
+
     def _check_terminal_reachable(self):
         if not self.terminal.any():
             raise ValueError(
                 "FiniteMDP: a discount of 1 needs terminal states (values would be infinite); "
                 "use a discount in [0, 1) or mark terminal states"
             )
-        S, A, K = self.next_index.shape
-        src = np.repeat(np.arange(S), A * K)[self.weights.reshape(-1) > 0]
-        dst = self.next_index.reshape(-1)[self.weights.reshape(-1) > 0]
-        # reverse graph from a virtual source linked to every terminal state
-        rows = np.concatenate([dst, np.full(self.terminal.sum(), S)])
-        cols = np.concatenate([src, np.flatnonzero(self.terminal)])
-        graph = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(S + 1, S + 1))
-        reached = csgraph.breadth_first_order(graph, S, directed=True, return_predecessors=False)
-        if reached.size < S + 1:
-            stuck = np.setdiff1d(np.arange(S), reached)
+        stuck = self.states_never_terminating()
+        if stuck.size:
             raise ValueError(
                 f"FiniteMDP: with a discount of 1, {stuck.size} state(s) cannot reach a terminal "
                 f"state (e.g. state {stuck[0]}); their values would be infinite"

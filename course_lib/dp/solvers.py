@@ -19,6 +19,14 @@ Stopping rules. ``tol`` is the **guaranteed error** of the returned values, ``||
 - With ``gamma = 1`` (episodic MDPs with terminal states) there is no contraction bound: ``tol``
   is then the threshold of the sup-norm step itself, and ``error_bound`` is inf.
 
+Discount 1. :class:`~course_lib.dp.mdp.FiniteMDP` refuses an MDP in which some state cannot reach
+a terminal state by any action. A *policy* may still never terminate from some states (a loop):
+exact policy evaluation refuses it with one ``ValueError`` naming a state (a singular system),
+policy iteration starts from a policy that terminates when the greedy one does not
+(:meth:`~course_lib.dp.mdp.FiniteMDP.proper_policy`), and value iteration that has not converged
+within its budget while its greedy policy loops raises ``ValueError`` (values that grow without
+bound: a cycle of positive reward). Nothing is written to stderr.
+
 :func:`stopping_threshold` gives the threshold on the stopping quantity for a ``tol``.
 
 Every result carries the Bellman residual of the returned values, measured by one extra sweep.
@@ -27,6 +35,7 @@ Every result carries the Bellman residual of the returned values, measured by on
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -143,6 +152,7 @@ def value_iteration(
         if r <= threshold:
             converged = True
             break
+    _check_bounded(mdp, V, converged, "value_iteration")
     return _finish(mdp, V, k, residuals, converged, start, stopping)
 
 
@@ -185,6 +195,7 @@ def q_value_iteration(
         if r <= threshold:
             converged = True
             break
+    _check_bounded(mdp, Q.max(axis=1), converged, "q_value_iteration")
     result = _finish(mdp, Q.max(axis=1), k, residuals, converged, start, "sup")
     result.q_values = Q
     return result
@@ -206,20 +217,23 @@ def policy_evaluation(
     With ``gamma = 1`` the policy must reach a terminal state (otherwise the system is singular).
     """
     policy = mdp.check_policy(policy).astype(np.int64)
+    if method not in ("exact", "iterative"):
+        raise ValueError(
+            f"policy_evaluation: method must be 'exact' or 'iterative', got {method!r}"
+        )
+    if method == "exact" and mdp.discount >= 1.0:
+        _check_policy_terminates(mdp, policy, "policy_evaluation")  # else a singular system
     if method == "exact":
         P, R = mdp.policy_matrix(policy)
         A = (sp.identity(mdp.num_states, format="csc") - mdp.discount * P).tocsc()
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", spla.MatrixRankWarning)
             V = spla.spsolve(A, R)
         if not np.all(np.isfinite(V)):
             raise ValueError(
                 "policy_evaluation: singular system (with gamma = 1, does the policy reach a terminal state?)"
             )
         return np.asarray(V, dtype=float)
-    if method != "iterative":
-        raise ValueError(
-            f"policy_evaluation: method must be 'exact' or 'iterative', got {method!r}"
-        )
     V = np.zeros(mdp.num_states) if V0 is None else mdp.check_values(V0, "V0").copy()
     out = np.empty_like(V)
     for _ in range(max_iterations):
@@ -242,6 +256,11 @@ def policy_iteration(
 
     Improvement keeps the current action unless another one is better by more than 1e-12 (no
     cycling between ties). ``residuals`` holds the number of changed actions per iteration.
+
+    With ``gamma = 1`` the default start is the greedy policy of zero values where it reaches a
+    terminal state, and a step toward the terminal states where it does not (module docstring);
+    a ``policy0`` that never terminates from some state, or an improvement that leads to one
+    (values without bound), raises ``ValueError``.
     """
     if int(max_iterations) < 1:
         raise ValueError(
@@ -253,6 +272,10 @@ def policy_iteration(
         if policy0 is None
         else mdp.check_policy(policy0).astype(np.int64).copy()
     )
+    if policy0 is None and mdp.discount >= 1.0:
+        looping = mdp.states_never_terminating(policy)
+        if looping.size:  # the greedy start loops there: step toward the terminals instead
+            policy[looping] = mdp.proper_policy()[looping]
     changes = []
     converged = False
     s = np.arange(mdp.num_states)
@@ -266,6 +289,13 @@ def policy_iteration(
             converged = True
             break
         policy = np.where(improve, best, policy)
+        if mdp.discount >= 1.0 and mdp.states_never_terminating(policy).size:
+            state = int(mdp.states_never_terminating(policy)[0])
+            raise ValueError(
+                "policy_iteration: with a discount of 1 the improved policy never reaches a "
+                f"terminal state from state {state} and earns more there: the values grow "
+                "without bound (a cycle of positive reward that avoids the terminal states)"
+            )
     result = _finish(mdp, V, k, changes, converged, start, "exact")
     result.policy = policy
     return result
@@ -318,6 +348,7 @@ def modified_policy_iteration(
                 kernels.policy_sweep(idx, w, r, g, U, tmp)
                 U, tmp = tmp, U
         V, U = U, V
+    _check_bounded(mdp, V, converged, "modified_policy_iteration")
     return _finish(mdp, V, k, residuals, converged, start, stopping)
 
 
@@ -353,6 +384,34 @@ def stopping_threshold(mdp: FiniteMDP, tol: float, stopping: str = "sup") -> flo
     if gamma >= 1 or gamma <= 0:
         return float(tol)
     return float(tol) * (1 - gamma) / (gamma if stopping == "sup" else 1.0)
+
+
+def _check_policy_terminates(mdp: FiniteMDP, policy, where: str) -> None:
+    """With a discount of 1, raise ``ValueError`` if ``policy`` never terminates from a state."""
+    looping = mdp.states_never_terminating(policy)
+    if looping.size:
+        raise ValueError(
+            f"{where}: with a discount of 1, the policy never reaches a terminal state from "
+            f"{looping.size} state(s) (e.g. state {int(looping[0])}): its values there are "
+            "infinite or undetermined (the system (I - P_pi) V = R_pi is singular); evaluate a "
+            "policy that terminates, or use a discount below 1"
+        )
+
+
+def _check_bounded(mdp: FiniteMDP, V, converged: bool, where: str) -> None:
+    """With a discount of 1, a run that did not converge and whose greedy policy never reaches a
+    terminal state from some state has, there, values that grow without bound (a cycle of
+    positive reward): raise ``ValueError`` naming a state instead of returning them."""
+    if converged or mdp.discount < 1.0:
+        return
+    looping = mdp.states_never_terminating(greedy_policy(mdp, V))
+    if looping.size:
+        raise ValueError(
+            f"{where}: with a discount of 1 the values did not converge, and from "
+            f"{looping.size} state(s) (e.g. state {int(looping[0])}, value {V[looping[0]]:.3g}) "
+            "the greedy policy never reaches a terminal state: a cycle of positive reward makes "
+            "the values grow without bound; use a discount below 1 or make the cycle costly"
+        )
 
 
 def _check_solver_args(mdp: FiniteMDP, tol: float, max_iterations: int, stopping: str):

@@ -60,6 +60,9 @@ class BatchedModel:
     dt: float
     max_episode_steps: int
     name: str = "model"
+    #: Gymnasium's CartPole behaviour after termination on the single env: a step after the
+    #: terminating one returns reward 0 and the first such step warns (the batched env autoresets).
+    zero_reward_after_termination: bool = False
 
     def sample_initial(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """Initial states, shape ``(n, state_dim)`` float64."""
@@ -258,6 +261,7 @@ class ModelEnv(gym.Env):
             raise ValueError(f"{type(self).__name__}: unsupported render_mode {render_mode!r}")
         self.render_mode = render_mode
         self._state: np.ndarray | None = None  # (state_dim,)
+        self._steps_beyond_terminated: int | None = None
 
     @property
     def nominal_params(self):
@@ -291,6 +295,7 @@ class ModelEnv(gym.Env):
         else:
             state = _sample(self.model, self._state_sampler, self.np_random, 1, where)
         self._state = np.array(state[0], dtype=np.float64)
+        self._steps_beyond_terminated = None
         return self.model.observe(self._state), {"state": self._state.copy()}
 
     def step(self, action):
@@ -301,8 +306,25 @@ class ModelEnv(gym.Env):
         nxt = model.step_one(self._state, a)
         terminated = model.terminated_one(nxt)
         reward = model.reward_one(self._state, a, nxt, terminated)
+        if terminated and model.zero_reward_after_termination:
+            reward = self._after_termination(reward)
         self._state = nxt
         return model.observe(nxt), reward, terminated, False, {"state": nxt.copy()}
+
+    def _after_termination(self, reward: float) -> float:
+        """Gymnasium's CartPole-v1: the terminating step keeps its reward; every later step
+        (until reset) returns 0, and the first of them warns through Gymnasium's logger."""
+        if self._steps_beyond_terminated is None:
+            self._steps_beyond_terminated = 0
+            return reward
+        if self._steps_beyond_terminated == 0:
+            gym.logger.warn(
+                "You are calling 'step()' even though this environment has already returned "
+                "terminated = True. You should always call 'reset()' once you receive "
+                "'terminated = True' -- any further steps are undefined behavior."
+            )
+        self._steps_beyond_terminated += 1
+        return 0.0
 
     def render(self):
         if self.render_mode != "rgb_array":

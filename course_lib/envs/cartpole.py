@@ -116,7 +116,11 @@ class CartPoleModel(BatchedModel):
     Observation = state ``[x, x_dot, theta, theta_dot]`` (float32).
     Reward 1 per step (including the terminating one). Terminates when ``|theta| > 12 deg`` or
     ``|x| > 2.4 m``; truncated after 500 steps. Initial state uniform in ``[-0.05, 0.05]^4``.
+    Stepped again after termination (without reset), the single env returns reward 0 and warns
+    once, as Gymnasium's CartPole-v1 does; the batched env autoresets instead (unchanged).
     """
+
+    zero_reward_after_termination = True
 
     state_dim = 4
     name = "CartPole"

@@ -4,16 +4,27 @@ A 5 cm, 0.1 kg cube rests on a table (top at z = 0). Above it hangs a lifter: a 
 vertical prismatic joint carrying two fingers on horizontal prismatic joints (along y), all
 position-controlled with bounded forces. Contact makes the task non-smooth: until the fingers
 squeeze the cube, its height does not depend on the controls at all (zero gradient).
+
+Reset options (the environment contract of ``docs/DESIGN.md``): ``"state"`` (the 6-float layout
+of :class:`CubeLiftEnv`), ``"state_sampler"`` (``sampler(rng, 1) -> (1, 6)`` in place of the
+default draw), ``"params"`` and ``"param_sampler"`` (``sampler(1) -> {name: (1,)}``) for
+:class:`CubeLiftParams` (the cube's mass and friction, set through PyBullet's
+``changeDynamics``). Unknown options or parameters raise ``ValueError``; a reset without
+parameters returns to the nominal cube. ``info["state"]`` after every reset and step is the state
+in the same layout (cube position, carriage height, finger distances, read from PyBullet).
 """
 
 from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from course_lib.envs._quiet import import_pybullet
-from course_lib.envs.batched import BatchedModel
+from course_lib.envs.batched import BatchedModel, _check_options, _sample, check_params
 
 CUBE_HALF = 0.025  # m
 CUBE_MASS = 0.1  # kg
@@ -23,6 +34,22 @@ LIFT_RANGE = (0.03, 0.30)  # m, carriage height
 FINGER_RANGE = (0.0, 0.07)  # m, each finger's distance from the centre line
 TARGET_HEIGHT = 0.10  # m, lift of the cube's bottom face above the table
 DEFAULT_STATE = np.array([0.0, 0.0, CUBE_HALF, 0.035, 0.06, 0.06])
+
+
+@dataclass
+class CubeLiftParams:
+    """The cube's parameters that a reset can set: ``cube_mass`` (kg) and ``cube_friction`` (its
+    lateral friction coefficient; PyBullet multiplies it by the finger's or table's, both 1)."""
+
+    cube_mass: float = CUBE_MASS
+    cube_friction: float = 1.0
+
+    def __post_init__(self):
+        self.validate("CubeLiftParams")
+
+    def validate(self, where: str) -> None:
+        """Raise one ``ValueError`` naming a non-positive mass, a negative friction or a NaN."""
+        check_params(self, where, positive=("cube_mass",), nonnegative=("cube_friction",))
 
 
 class _Spaces(BatchedModel):
@@ -114,13 +141,51 @@ class CubeLiftEnv(gym.Env):
         self._targets = np.zeros(3)
         self._ready = False
 
-    def _make_cube(self, position) -> int:
+    nominal_params = CubeLiftParams()
+
+    @property
+    def params(self) -> CubeLiftParams:
+        """The cube's current parameters, read back from PyBullet."""
+        info = self._pb.getDynamicsInfo(self.cube, -1, physicsClientId=self.client)
+        return CubeLiftParams(cube_mass=float(info[0]), cube_friction=float(info[1]))
+
+    def sample_initial(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``(n, 6)`` initial states: the default one with the cube moved by up to 1 cm in x, y."""
+        states = np.tile(DEFAULT_STATE, (n, 1))
+        for i in range(n):  # one (2,) draw per state, as the env has always made it
+            states[i, :2] += rng.uniform(-0.01, 0.01, size=2)
+        return states
+
+    def _episode_params(self, options: dict) -> CubeLiftParams:
+        where = type(self).__name__
+        values = {}
+        sampler = options.get("param_sampler")
+        if sampler is not None:
+            values.update({k: np.asarray(v).reshape(-1)[0] for k, v in sampler(1).items()})
+        values.update(options.get("params") or {})
+        for name, value in values.items():
+            if not hasattr(self.nominal_params, name):
+                raise ValueError(
+                    f"{where}: CubeLiftParams has no parameter {name!r}; settable: "
+                    f"{[f.name for f in dataclasses.fields(CubeLiftParams)]}"
+                )
+            if np.size(value) != 1:
+                raise ValueError(f"{where}: parameter {name!r} must be one number, got {value!r}")
+            values[name] = float(np.asarray(value).reshape(-1)[0])
+        try:
+            return dataclasses.replace(self.nominal_params, **values)  # validated
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+
+    def _make_cube(self, position, params: CubeLiftParams | None = None) -> int:
         pb, c = self._pb, self.client
-        cube = pb.createMultiBody(CUBE_MASS, *self._cube_shapes, list(position), physicsClientId=c)
+        params = params or self.nominal_params
+        mass = params.cube_mass
+        cube = pb.createMultiBody(mass, *self._cube_shapes, list(position), physicsClientId=c)
         pb.changeDynamics(
             cube,
             -1,
-            lateralFriction=1.0,
+            lateralFriction=params.cube_friction,
             activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
             physicsClientId=c,
         )
@@ -168,7 +233,7 @@ class CubeLiftEnv(gym.Env):
         )
 
     # ----- state ---------------------------------------------------------------------------
-    def _set_state(self, state: np.ndarray) -> None:
+    def _set_state(self, state: np.ndarray, params: CubeLiftParams | None = None) -> None:
         """Put the cube and the lifter at ``state`` (6,), at rest, in the one PyBullet client.
 
         Resetting the bodies explicitly costs five API calls and, unlike ``restoreState`` (which
@@ -178,7 +243,7 @@ class CubeLiftEnv(gym.Env):
         pb, c = self._pb, self.client
         # A new cube body drops the contact manifolds cached from the previous rollout.
         pb.removeBody(self.cube, physicsClientId=c)
-        self.cube = self._make_cube(state[:3])
+        self.cube = self._make_cube(state[:3], params)
         for j, q in enumerate(state[3:]):
             pb.resetJointState(self.lifter, j, q, 0.0, physicsClientId=c)
         self._targets = np.array(state[3:], dtype=np.float64)
@@ -214,17 +279,26 @@ class CubeLiftEnv(gym.Env):
         joints = [s[0] for s in pb.getJointStates(self.lifter, [0, 1, 2], physicsClientId=c)]
         return np.array([*pos, *vel, *joints], dtype=np.float32)
 
+    def _true_state(self) -> np.ndarray:
+        """The state ``(6,)`` float64 in the layout of ``options["state"]``."""
+        pb, c = self._pb, self.client
+        pos, _ = pb.getBasePositionAndOrientation(self.cube, physicsClientId=c)
+        joints = [s[0] for s in pb.getJointStates(self.lifter, [0, 1, 2], physicsClientId=c)]
+        return np.array([*pos, *joints], dtype=np.float64)
+
     # ----- Gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
+        where = type(self).__name__
+        options = _check_options(options, where)
+        params = self._episode_params(options)
         if "state" in options:
-            state = self._checker.check_state(options["state"], 1, "CubeLiftEnv")[0]
+            state = self._checker.check_state(options["state"], 1, where)[0]
         else:
-            state = DEFAULT_STATE.copy()
-            state[:2] += self.np_random.uniform(-0.01, 0.01, size=2)
-        self._set_state(state)
-        return self._observe(), {}
+            sampler = options.get("state_sampler") or self.sample_initial
+            state = _sample(self._checker, sampler, self.np_random, 1, where)[0]
+        self._set_state(state, params)
+        return self._observe(), {"state": self._true_state()}
 
     def step(self, action):
         if not self._ready:
@@ -235,7 +309,8 @@ class CubeLiftEnv(gym.Env):
         z = float(obs[2])
         z_target = CUBE_HALF + TARGET_HEIGHT
         terminated = abs(z - z_target) < 0.01 or z < -0.05
-        return obs, -abs(z - z_target), bool(terminated), False, {"cube_height": z}
+        info = {"state": self._true_state(), "cube_height": z}
+        return obs, -abs(z - z_target), bool(terminated), False, info
 
     def rollout_open_loop(self, controls, state=None) -> np.ndarray:
         """Final cube poses after open-loop control sequences, from a saved state.

@@ -14,6 +14,17 @@ Without options, pitch and pitch rate are uniform in ``[-0.05, 0.05]`` like ``Up
 Domain randomization: ``inertia_variation=0.2`` scales every link mass and inertia by a factor
 uniform in ``[0.8, 1.2]``, resampled at each reset from the env's seeded generator.
 
+Reset options (the environment contract of ``docs/DESIGN.md``): ``"state"`` (above),
+``"state_sampler"`` (``sampler(rng, 1) -> (1, 4)`` in place of the default draw, ground position
+0), ``"params"`` and ``"param_sampler"`` (``sampler(1) -> {name: (1,)}``) for the parameters that
+PyBullet exposes, :class:`UpkiePyBulletParams`: ``body_mass`` and ``wheel_mass`` (kg; every link
+of the body, or of the two wheel assemblies, has its mass and inertia scaled by one factor),
+``wheel_friction`` (the tires' lateral friction coefficient) and ``gravity`` (m/s^2). The
+Upkie-like model's other parameters (``leg_length``, ``wheel_radius``, ``ground_damping``...)
+have no PyBullet counterpart and raise ``ValueError``, as do unknown options. A reset without
+parameters returns to the URDF's values; ``env.unwrapped.params`` reads the current ones back from
+PyBullet, ``env.unwrapped.nominal_params`` holds the URDF's.
+
 True state: ``info["state"]`` after each reset and step is the pendulum state
 ``[pitch, p, pitch_rate, v]`` (as the observation: this env adds no noise). Control period:
 ``dt = 0.005`` s (``env.unwrapped.dt``).
@@ -31,12 +42,15 @@ client of the env being reset or stepped (each env connects its own DIRECT clien
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from course_lib.envs._quiet import import_pybullet, import_upkie_envs
-from course_lib.envs.batched import BatchedModel
+from course_lib.envs.batched import BatchedModel, _check_options, _sample, check_params
 from course_lib.envs.upkie_like import FREQUENCY, MAX_GROUND_VELOCITY, tip_reward
 
 
@@ -108,6 +122,41 @@ class _bound:
         self.bound.client = self.saved
 
 
+@dataclass
+class UpkiePyBulletParams:
+    """The PyBullet Upkie's parameters that a reset can set (see the module docstring)."""
+
+    body_mass: float  # kg, every link but the wheel assemblies (base included)
+    wheel_mass: float  # kg, both wheel assemblies (the links below the *_wheel joints)
+    wheel_friction: float  # lateral friction coefficient of the tires
+    gravity: float = 9.81  # m/s^2
+
+    def __post_init__(self):
+        self.validate("UpkiePyBulletParams")
+
+    def validate(self, where: str) -> None:
+        """Raise one ``ValueError`` naming the first non-positive, negative or NaN field."""
+        check_params(
+            self,
+            where,
+            positive=("body_mass", "wheel_mass", "gravity"),
+            nonnegative=("wheel_friction",),
+        )
+
+
+#: Fields of ``UpkieParams`` (the Upkie-like model) that the PyBullet robot cannot change.
+_NOT_IN_PYBULLET = (
+    "wheel_inertia",
+    "wheel_radius",
+    "leg_length",
+    "max_torque",
+    "actuator_time_constant",
+    "ground_damping",
+    "dt",
+    "substeps",
+)
+
+
 # Wheel axle below the base frame (URDF, neutral configuration) and tire radius, in m.
 _AXLE_BELOW_BASE = 0.507
 _TIRE_RADIUS = 0.05
@@ -155,24 +204,151 @@ class UpkiePyBulletEnv(gym.Env):
         )
         self._checker = _ActionChecker(self.action_space)
         self._closed = False
+        self._links = self._read_links()
+        self.nominal_params = self._read_params()
+        self._applied = self.nominal_params  # what PyBullet holds now
+
+    # ----- parameters ----------------------------------------------------------------------
+    def _read_links(self) -> dict:
+        """Link ids of the body, the wheel assemblies and the tires, with their URDF masses,
+        inertias and friction (read once, before any change)."""
+        pybullet, _ = import_pybullet()
+        robot, c = self._servos_env.backend.robot_id, self.client
+        parent, names = {}, {}
+        for j in range(pybullet.getNumJoints(robot, physicsClientId=c)):
+            info = pybullet.getJointInfo(robot, j, physicsClientId=c)
+            names[j], parent[j] = (info[1].decode(), info[12].decode()), info[16]
+
+        def in_wheel(j):
+            while j >= 0:
+                if names[j][0] in ("left_wheel", "right_wheel"):
+                    return True
+                j = parent[j]
+            return False
+
+        links = {"body": [], "wheel": [], "tire": [], "dynamics": {}}
+        for j in [-1, *names]:
+            links["wheel" if j >= 0 and in_wheel(j) else "body"].append(j)
+            if j >= 0 and names[j][1].endswith("_wheel_tire"):
+                links["tire"].append(j)
+            info = pybullet.getDynamicsInfo(robot, j, physicsClientId=c)
+            links["dynamics"][j] = (info[0], list(info[2]), info[1])  # mass, inertia, friction
+        return links
+
+    def _read_params(self) -> UpkiePyBulletParams:
+        """The parameters PyBullet holds now (read back from the simulation)."""
+        pybullet, _ = import_pybullet()
+        robot, c = self._servos_env.backend.robot_id, self.client
+        mass = {
+            j: pybullet.getDynamicsInfo(robot, j, physicsClientId=c)[0]
+            for j in self._links["dynamics"]
+        }
+        tire = self._links["tire"][0]
+        gravity = pybullet.getPhysicsEngineParameters(physicsClientId=c)["gravityAccelerationZ"]
+        return UpkiePyBulletParams(
+            body_mass=float(sum(mass[j] for j in self._links["body"])),
+            wheel_mass=float(sum(mass[j] for j in self._links["wheel"])),
+            wheel_friction=float(pybullet.getDynamicsInfo(robot, tire, physicsClientId=c)[1]),
+            gravity=float(-gravity),
+        )
+
+    @property
+    def params(self) -> UpkiePyBulletParams:
+        """The current episode's parameters, read back from PyBullet."""
+        return self._read_params()
+
+    def _episode_params(self, options: dict) -> UpkiePyBulletParams:
+        """The parameters of the episode a reset starts: nominal, then the sampler's, then
+        ``options["params"]`` (checked)."""
+        where = type(self).__name__
+        values = {}
+        sampler = options.get("param_sampler")
+        if sampler is not None:
+            values.update({k: np.asarray(v).reshape(-1)[0] for k, v in sampler(1).items()})
+        values.update(options.get("params") or {})
+        for name, value in values.items():
+            if name in _NOT_IN_PYBULLET:
+                raise ValueError(
+                    f"{where}: parameter {name!r} cannot be set on the PyBullet robot (its "
+                    "geometry and actuators come from the URDF and upkie's backend); settable: "
+                    f"{[f.name for f in dataclasses.fields(UpkiePyBulletParams)]}"
+                )
+            if not hasattr(self.nominal_params, name):
+                raise ValueError(f"{where}: UpkiePyBulletParams has no parameter {name!r}")
+            if np.size(value) != 1:
+                raise ValueError(f"{where}: parameter {name!r} must be one number, got {value!r}")
+            values[name] = float(np.asarray(value).reshape(-1)[0])
+        if not values:
+            return self.nominal_params
+        if self.inertia_variation > 0.0 and {"body_mass", "wheel_mass"} & set(values):
+            raise ValueError(
+                f"{where}: options['params'] cannot set body_mass or wheel_mass when "
+                "inertia_variation > 0 (upkie's randomization resets every link mass)"
+            )
+        try:
+            return dataclasses.replace(self.nominal_params, **values)  # validated
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+
+    def _apply(self, params: UpkiePyBulletParams) -> None:
+        """Put ``params`` into PyBullet (only what differs from what it holds)."""
+        if params == self._applied:
+            return
+        pybullet, _ = import_pybullet()
+        robot, c = self._servos_env.backend.robot_id, self.client
+        nominal, dynamics = self.nominal_params, self._links["dynamics"]
+        for group, name in (("body", "body_mass"), ("wheel", "wheel_mass")):
+            if getattr(params, name) == getattr(self._applied, name):
+                continue
+            factor = getattr(params, name) / getattr(nominal, name)
+            for j in self._links[group]:
+                mass, inertia, _ = dynamics[j]
+                if factor == 1.0:  # back to the URDF's values, exactly
+                    new_mass, new_inertia = mass, inertia
+                else:
+                    new_mass, new_inertia = mass * factor, [i * factor for i in inertia]
+                pybullet.changeDynamics(
+                    robot, j, mass=new_mass, localInertiaDiagonal=new_inertia, physicsClientId=c
+                )
+        if params.wheel_friction != self._applied.wheel_friction:
+            for j in self._links["tire"]:
+                pybullet.changeDynamics(
+                    robot, j, lateralFriction=params.wheel_friction, physicsClientId=c
+                )
+        if params.gravity != self._applied.gravity:
+            pybullet.setGravity(0, 0, -params.gravity, physicsClientId=c)
+        self._applied = params
+
+    def sample_initial(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``(n, 4)`` initial states: pitch and pitch rate uniform in ``[-init_pitch,
+        init_pitch]`` and ``[-init_pitch_rate, init_pitch_rate]``, ground position and velocity 0."""
+        s = np.zeros((n, 4))
+        for i in range(n):  # scalar draws, in the order the env has always made them
+            s[i, 0] = rng.uniform(-self.init_pitch, self.init_pitch)
+            s[i, 2] = rng.uniform(-self.init_pitch_rate, self.init_pitch_rate)
+        return s
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         from scipy.spatial.transform import Rotation
         from upkie.utils.robot_state import RobotState
 
-        options = options or {}
+        where = type(self).__name__
+        options = _check_options(options, where)
+        params = self._episode_params(options)
         if "state" in options:
-            s = self._checker.check_state(options["state"], 1, "UpkiePyBulletEnv")[0]
-            if s[1] != 0.0:
-                raise ValueError(
-                    "UpkiePyBulletEnv: options['state'][1] (ground position) must be 0: upkie's "
-                    f"odometry restarts at 0 on reset, got {s[1]}"
-                )
+            s = self._checker.check_state(options["state"], 1, where)[0]
+            what = "options['state']"
         else:
-            s = np.zeros(4)
-            s[0] = self.np_random.uniform(-self.init_pitch, self.init_pitch)
-            s[2] = self.np_random.uniform(-self.init_pitch_rate, self.init_pitch_rate)
+            sampler = options.get("state_sampler") or self.sample_initial
+            s = _sample(self._checker, sampler, self.np_random, 1, where)[0]
+            what = "the state sampler's state"
+        if s[1] != 0.0:
+            raise ValueError(
+                f"{where}: {what}[1] (ground position) must be 0: upkie's odometry restarts at "
+                f"0 on reset, got {s[1]}"
+            )
+        self._apply(params)
         pitch, _, pitch_rate, velocity = s
         servos = self._servos_env
         base = np.array(

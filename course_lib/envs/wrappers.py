@@ -17,6 +17,14 @@ random parameters) for those envs at that step.
 - :class:`ActionDelay`: the env receives the action of ``n`` steps ago.
 - :class:`DomainRandomization`: model parameters (masses, lengths, friction, actuator time
   constant, ...) scaled by uniform random factors at each reset.
+
+Random streams. Each stochastic wrapper class has its own stream number ``k`` (:attr:`BatchedWrapper.stream`):
+``reset(seed=s)`` reseeds an instance's generator from ``[s, k]``. Several instances of one class
+in a stack each draw their own stream: the innermost keeps ``[s, k]`` (so a single wrapper draws
+exactly what it always drew), the one above it ``[s, k, 1]``, then ``[s, k, 2]``... (the
+instance's depth among the stochastic wrappers of its class below it, fixed when it is built). An
+integer ``seed=`` given to the constructor of a wrapper at depth ``d > 0`` likewise becomes
+``[seed, k, d]``.
 """
 
 from __future__ import annotations
@@ -42,7 +50,19 @@ class BatchedWrapper:
     ``super().__init__(env)``, which wraps ``env`` and calls :meth:`bind`. It overrides the hooks
     below, all on batches; their names are chosen not to collide with Gymnasium's (``reset``,
     ``step``, ``np_random``, ``spec``...).
+
+    A stochastic wrapper sets :attr:`stream` (its class's stream number, module docstring), keeps
+    its constructor ``seed`` in ``self._seed`` and draws from ``self.rng``; :meth:`seed_words`
+    gives the words to seed it from.
     """
+
+    #: Stream number of a stochastic wrapper class (None: the wrapper draws nothing).
+    stream: int | None = None
+
+    @property
+    def stochastic(self) -> bool:
+        """Whether this instance draws random numbers (it has a stream of its own)."""
+        return self.stream is not None
 
     def __new__(cls, env=None, *args, **kwargs):
         if issubclass(cls, _Adapter):  # a concrete class already (copy, pickle)
@@ -57,7 +77,28 @@ class BatchedWrapper:
         set); returns this wrapper's single spaces."""
         self.n = n
         self.inner_obs_space, self.inner_act_space = obs_space, act_space
+        self.stream_depth = self._stream_depth()
+        seed = getattr(self, "_seed", None)
+        if self.stream_depth and isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            self.rng = np.random.default_rng(self.seed_words(int(seed)))
         return obs_space, act_space
+
+    def _stream_depth(self) -> int:
+        """How many stochastic wrappers of this one's stream lie below it in the stack."""
+        if not self.stochastic:
+            return 0
+        depth, env = 0, self.env
+        while env is not None:
+            if isinstance(env, BatchedWrapper) and env.stochastic and env.stream == self.stream:
+                depth += 1
+            env = getattr(env, "env", None)
+        return depth
+
+    def seed_words(self, seed: int) -> list[int]:
+        """``[seed, stream]`` for the innermost instance of a stream, else ``[seed, stream,
+        depth]``: the words this wrapper's generator is seeded from (module docstring)."""
+        depth = getattr(self, "stream_depth", 0)
+        return [seed, self.stream] if depth == 0 else [seed, self.stream, depth]
 
     def reseed(self, seed: int):
         """Reseed the wrapper's generator (called on ``reset(seed=...)``)."""
@@ -197,11 +238,13 @@ class ActionNoise(BatchedWrapper):
     Args: ``env``, ``std`` (action units, scalar or per dimension), ``seed``.
     """
 
+    stream = 1
+
     def __init__(self, env, std: float, seed: int | None = None):
         if np.any(np.asarray(std) < 0):
             raise ValueError(f"ActionNoise: std must be >= 0, got {std}")
         self.std = np.asarray(std, dtype=np.float64)
-        self.rng = np.random.default_rng(seed)
+        self.rng, self._seed = np.random.default_rng(seed), seed
         super().__init__(env)
 
     def bind(self, n, obs_space, act_space):
@@ -209,7 +252,7 @@ class ActionNoise(BatchedWrapper):
         return super().bind(n, obs_space, act_space)
 
     def reseed(self, seed):
-        self.rng = np.random.default_rng([seed, 1])
+        self.rng = np.random.default_rng(self.seed_words(seed))
 
     def act(self, action, fresh):
         a = np.asarray(action, dtype=np.float64)
@@ -223,15 +266,17 @@ class ActionNoise(BatchedWrapper):
 class ObservationNoise(BatchedWrapper):
     """Add ``N(0, std^2)`` noise to each observation. Args: ``env``, ``std``, ``seed``."""
 
+    stream = 2
+
     def __init__(self, env, std: float, seed: int | None = None):
         if np.any(np.asarray(std) < 0):
             raise ValueError(f"ObservationNoise: std must be >= 0, got {std}")
         self.std = np.asarray(std, dtype=np.float64)
-        self.rng = np.random.default_rng(seed)
+        self.rng, self._seed = np.random.default_rng(seed), seed
         super().__init__(env)
 
     def reseed(self, seed):
-        self.rng = np.random.default_rng([seed, 2])
+        self.rng = np.random.default_rng(self.seed_words(seed))
 
     def _noisy(self, obs):
         return (obs + self.std * self.rng.standard_normal(obs.shape)).astype(np.float32)
@@ -420,11 +465,17 @@ class ActionDelay(BatchedWrapper):
     (auto)reset: domain randomization of the control delay (seeded by ``seed`` / ``reset(seed)``).
     """
 
+    stream = 4
+
+    @property
+    def stochastic(self) -> bool:
+        return self.randomize  # a fixed delay draws nothing
+
     def __init__(self, env, delay: int, randomize: bool = False, seed: int | None = None):
         if int(delay) < 0:
             raise ValueError(f"ActionDelay: delay must be >= 0, got {delay}")
         self.delay, self.randomize = int(delay), bool(randomize)
-        self.rng = np.random.default_rng(seed)
+        self.rng, self._seed = np.random.default_rng(seed), seed
         super().__init__(env)
 
     def bind(self, n, obs_space, act_space):
@@ -434,7 +485,7 @@ class ActionDelay(BatchedWrapper):
         return super().bind(n, obs_space, act_space)
 
     def reseed(self, seed):
-        self.rng = np.random.default_rng([seed, 4])
+        self.rng = np.random.default_rng(self.seed_words(seed))
 
     def _restart(self, mask):
         self.line[:, mask] = 0
@@ -470,12 +521,14 @@ class DomainRandomization(BatchedWrapper):
     and nothing outlives the env. Batched envs get one value per env.
     """
 
+    stream = 3
+
     def __init__(self, env, scales: dict[str, float], seed: int | None = None):
         for name, s in scales.items():
             if not 0.0 <= s < 1.0:
                 raise ValueError(f"DomainRandomization: scale of {name!r} must be in [0, 1)")
         self.scales = dict(scales)
-        self.rng = np.random.default_rng(seed)
+        self.rng, self._seed = np.random.default_rng(seed), seed
         super().__init__(env)
 
     def bind(self, n, obs_space, act_space):
@@ -483,7 +536,7 @@ class DomainRandomization(BatchedWrapper):
         return super().bind(n, obs_space, act_space)
 
     def reseed(self, seed):
-        self.rng = np.random.default_rng([seed, 3])
+        self.rng = np.random.default_rng(self.seed_words(seed))
 
     def draw(self, n: int) -> dict[str, np.ndarray]:
         """``{name: (n,)}`` parameter values for ``n`` envs starting an episode."""

@@ -4,10 +4,58 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+import os
 from dataclasses import dataclass, field
+
+import numpy as np
 
 ALGORITHMS = ("reinforce", "vpg", "ppo")
 SCHEDULES = ("constant", "linear")
+
+# The type of every field (checked before the ranges): integers are integers (a bool is not one),
+# numbers are real numbers; "?" marks a field that may also be None.
+_INTS = (
+    "seed",
+    "num_envs",
+    "n_steps",
+    "total_timesteps",
+    "n_epochs",
+    "batch_size",
+    "value_steps",
+    "eval_every",
+    "eval_episodes",
+    "trigger_episodes",
+    "eval_seed",
+)
+_OPTIONAL_INTS = ("total_episodes", "solved_length")
+_FLOATS = (
+    "gamma",
+    "gae_lambda",
+    "learning_rate",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "reward_scale",
+    "log_std_init",
+    "keep_best_within",
+)
+_OPTIONAL_FLOATS = ("target_kl", "eval_trigger", "solved_threshold")
+_BOOLS = ("normalize_advantage", "normalize_obs", "baseline", "keep_best")
+_STRINGS = ("algo", "env_id", "lr_schedule", "clip_schedule")
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _is_bool(value) -> bool:
+    return isinstance(value, bool | np.bool_)
 
 
 @dataclass
@@ -89,6 +137,7 @@ class TrainConfig:
     log_dir: str | None = None
 
     def __post_init__(self):
+        self._check_types()
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if isinstance(value, float) and math.isnan(value):
@@ -114,7 +163,7 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig: keep_best_within must be in [0, 1), got {self.keep_best_within}"
             )
-        for name in ("eval_every",):
+        for name in ("eval_every", "seed", "eval_seed"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"TrainConfig: {name} must be >= 0, got {getattr(self, name)}")
         if int(self.trigger_episodes) < 1:
@@ -133,9 +182,47 @@ class TrainConfig:
             raise ValueError(f"TrainConfig: solved_length must be >= 1, got {self.solved_length}")
         if not math.isfinite(self.log_std_init):
             raise ValueError(f"TrainConfig: log_std_init must be finite, got {self.log_std_init}")
-        self.hidden = tuple(int(h) for h in self.hidden)
         if any(h < 1 for h in self.hidden):
             raise ValueError(f"TrainConfig: hidden sizes must be at least 1, got {self.hidden}")
+
+    def _check_types(self) -> None:
+        """Raise one ``ValueError`` naming the first field of the wrong type; integers become
+        Python ints (``numpy.int64(8)`` is accepted, ``2.5``, ``2.0`` and ``True`` are not)."""
+
+        def bad(name, expected):
+            value = getattr(self, name)
+            return ValueError(
+                f"TrainConfig: {name} must be {expected}, got {value!r} ({type(value).__name__})"
+            )
+
+        for name in _INTS + _OPTIONAL_INTS:
+            value = getattr(self, name)
+            if value is None and name in _OPTIONAL_INTS:
+                continue
+            if not _is_int(value):
+                raise bad(name, "an integer" + (" or None" if name in _OPTIONAL_INTS else ""))
+            setattr(self, name, int(value))
+        for name in _FLOATS + _OPTIONAL_FLOATS:
+            value = getattr(self, name)
+            if value is None and name in _OPTIONAL_FLOATS:
+                continue
+            if not _is_real(value):
+                raise bad(name, "a real number" + (" or None" if name in _OPTIONAL_FLOATS else ""))
+        for name in _BOOLS:
+            if not _is_bool(getattr(self, name)):
+                raise bad(name, "True or False")
+        for name in _STRINGS:
+            if not isinstance(getattr(self, name), str):
+                raise bad(name, "a string")
+        if not isinstance(self.env_kwargs, dict):
+            raise bad("env_kwargs", "a dict")
+        if self.log_dir is not None and not isinstance(self.log_dir, str | os.PathLike):
+            raise bad("log_dir", "a path or None")
+        if isinstance(self.hidden, str | bytes) or not hasattr(self.hidden, "__iter__"):
+            raise bad("hidden", "a sequence of integers")
+        if not all(_is_int(h) for h in self.hidden):
+            raise bad("hidden", "a sequence of integers")
+        self.hidden = tuple(int(h) for h in self.hidden)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -5,7 +5,9 @@ An episode succeeds when the robot is still up after ``steps`` control steps (20
 rolls away would hit a wall. Initial states are drawn from a seeded generator, episode ``i`` from
 ``[seed, i]``, so every policy meets the same 50 starts. The drift is the final
 ``|ground position|`` in m, read from the true state ``info["state"]`` (never from the policy's
-observation); ``max_drift`` is the largest one along the episode.
+observation); ``max_drift`` is the largest one along the episode. Times in s use the control
+period the env exposes (:func:`~course_lib.envs.wrappers.control_period`), recorded in each
+:class:`TransferResult` as ``dt``.
 """
 
 from __future__ import annotations
@@ -16,20 +18,21 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from course_lib.envs.wrappers import control_period
 from course_lib.robots.pipeline import BalancerConfig, add_robot_wrappers, make_robot_env
 from course_lib.viz.progress import progress
 
 PYBULLET = "course/UpkiePyBullet-v0"
 UPKIE_LIKE = "course/UpkieLike-v0"
 DRIFT_BOUND = 0.5  # m: a successful episode ends this close to its start
-DT = 0.005  # s, control period of both simulators
 
 
 @dataclass
 class TransferResult:
     """Per-episode outcomes: ``up`` (n,) bool (still up at the end), ``lengths`` (n,) steps,
     ``drift`` (n,) final ``|ground position|`` in m, ``max_drift`` (n,) its largest value,
-    ``pitch`` the first episode's pitch trace (rad), ``frames`` its camera frames if recorded."""
+    ``pitch`` the first episode's pitch trace (rad), ``frames`` its camera frames if recorded,
+    ``dt`` the control period in s of the env the episodes ran on (read from it)."""
 
     env_id: str
     up: np.ndarray
@@ -39,6 +42,7 @@ class TransferResult:
     frames: list = field(default_factory=list)
     max_drift: np.ndarray | None = None
     drift_bound: float = DRIFT_BOUND
+    dt: float | None = None
 
     @property
     def success(self) -> np.ndarray:
@@ -57,13 +61,18 @@ class TransferResult:
 
     def summary(self) -> dict:
         """Shares successful and kept up, mean time up (s), median and max final drift (m)."""
+        if self.dt is None:
+            raise ValueError(
+                "TransferResult: no control period dt (the env's, recorded by run_episodes and "
+                "evaluate_transfer); cannot give the time up in seconds"
+            )
         return {
             "env": self.env_id,
             "episodes": int(len(self.up)),
             "success_rate": self.success_rate,
             "up_rate": self.up_rate,
             "drift_bound_m": self.drift_bound,
-            "mean_time_up_s": float(np.mean(self.lengths) * DT),
+            "mean_time_up_s": float(np.mean(self.lengths) * self.dt),
             "median_drift_m": float(np.median(self.drift)),
             "max_drift_m": float(np.max(self.drift)),
         }
@@ -112,6 +121,7 @@ def run_episodes(
     then holds fewer episodes)."""
     kwargs = {"render_mode": "rgb_array"} if frame_every else {}
     env = make_robot_env(config, env_id, delay=delay, pitch_bias=pitch_bias, **kwargs)
+    dt = control_period(env)
     up, lengths, drift, far_all, frames, pitch = [], [], [], [], [], []
     failures = 0
     try:
@@ -154,6 +164,7 @@ def run_episodes(
         np.array(pitch),
         frames,
         max_drift=np.array(far_all),
+        dt=dt,
     )
 
 
@@ -229,6 +240,7 @@ def run_batched(
         UPKIE_LIKE, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=steps
     )
     env = add_robot_wrappers(env, config, delay=delay, pitch_bias=pitch_bias)
+    dt = control_period(env)
     obs, _ = env.reset(seed=0, options={"state": states})
     running, fell = np.ones(n, dtype=bool), np.zeros(n, dtype=bool)
     lengths, drift, far = np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n)
@@ -251,7 +263,7 @@ def run_batched(
         env.close()
     up = ~fell & (lengths >= steps)
     return TransferResult(
-        UPKIE_LIKE, up, lengths, drift, np.array(pitch[: lengths[0]]), max_drift=far
+        UPKIE_LIKE, up, lengths, drift, np.array(pitch[: lengths[0]]), max_drift=far, dt=dt
     )
 
 
@@ -311,6 +323,7 @@ def evaluate_transfer(
         np.concatenate([p.drift for p in parts]),
         parts[0].pitch,
         max_drift=np.concatenate([p.max_drift for p in parts]),
+        dt=parts[0].dt,
     )
 
 

@@ -104,7 +104,12 @@ class Randomization(BatchedWrapper):
     The parameters go to the env through ``reset(options={"param_sampler": ...})`` (the
     environment contract); the env calls the sampler for each env that starts an episode. The
     delay (a delay line on the actions) and the bias are this wrapper's own memory.
+
+    Random stream 6 (:mod:`course_lib.envs.wrappers`: a second ``Randomization`` in a stack draws
+    its own numbers).
     """
+
+    stream = 6
 
     def __init__(
         self, env, ranges: dict, sampler=sample_randomization, seed=None, level: float = 1.0
@@ -118,7 +123,7 @@ class Randomization(BatchedWrapper):
                 raise ValueError("Randomization: the delay must be >= 0 steps")
         self.ranges = {k: (float(a), float(b)) for k, (a, b) in ranges.items()}
         self.sampler = sampler
-        self.rng = np.random.default_rng(seed)
+        self.rng, self._seed = np.random.default_rng(seed), seed
         self.level = float(level)
         super().__init__(env)
 
@@ -133,7 +138,7 @@ class Randomization(BatchedWrapper):
         return super().bind(n, obs_space, act_space)
 
     def reseed(self, seed):
-        self.rng = np.random.default_rng([seed, 6])
+        self.rng = np.random.default_rng(self.seed_words(seed))
 
     def current_ranges(self) -> dict:
         """The ranges at the current level (each shrunk toward its nominal point)."""

@@ -8,7 +8,13 @@ Sphinx's own search (a local index, no server). Maths is typeset by the bundled 
 
 Each lecture page says when its outputs were computed. Lectures with no fresh cached execution
 (missing, or whose source changed since) are executed first, or with ``execute=False`` shown
-without outputs and marked "not yet executed".
+without outputs and marked "not yet executed". A lecture that raises while executed is reported in
+one line naming it and the cell (:attr:`SiteReport.failed`); its page is built without outputs,
+marked "execution failed", and the rest of the site is built as usual.
+
+The output folder: a build writes :data:`MARKER` into it and replaces only a folder that holds
+one (or the default ``course_output/site`` of a build made before the marker existed). A
+non-empty folder without it is refused (:func:`check_out`): ``--out .`` never deletes a checkout.
 """
 
 from __future__ import annotations
@@ -57,6 +63,10 @@ suppress_warnings = ["myst.header", "myst.xref_missing", "mystnb.unknown_mime_ty
 """
 
 
+#: The file a build leaves in its output folder: a later build may replace a folder holding it.
+MARKER = ".course-site"
+
+
 class SiteError(Exception):
     """The site cannot be built (a missing folder, or Sphinx failed)."""
 
@@ -70,6 +80,7 @@ class SiteReport:
     executed: list[str] = field(default_factory=list)
     cached: list[str] = field(default_factory=list)
     not_executed: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)  # lecture -> one-line summary
 
 
 def site_root() -> Path:
@@ -145,10 +156,24 @@ def _after_title(nb: nbformat.NotebookNode, cell: nbformat.NotebookNode) -> None
 
 
 def lecture_page(
-    source: Path, entry: cache.Executed | None, built_at: dt.datetime
+    source: Path,
+    entry: cache.Executed | None,
+    built_at: dt.datetime,
+    failure: str | None = None,
 ) -> nbformat.NotebookNode:
-    """The notebook of a lecture's page: its cached outputs (if any), their age, its reading."""
-    if entry is None:
+    """The notebook of a lecture's page: its cached outputs (if any), their age, its reading;
+    ``failure`` (the one-line summary of an execution that raised) marks the page as failed."""
+    if failure is not None:
+        nb = nbformat.read(source, as_version=4)
+        _after_title(
+            nb,
+            _note(
+                f"**Execution failed** when this page was built ({failure}): the page shows "
+                "the lecture without its outputs.",
+                "danger",
+            ),
+        )
+    elif entry is None:
         nb = nbformat.read(source, as_version=4)
         _after_title(
             nb,
@@ -224,7 +249,9 @@ def build_site(
     """
     start = time.perf_counter()
     root = Path(root) if root else site_root()
-    out = Path(out) if out else root / "course_output" / "site"
+    default_out = root / "course_output" / "site"
+    out = Path(out) if out else default_out
+    check_out(out, legacy_ok=out.resolve() == default_out.resolve())
     cache_dir = Path(cache_dir) if cache_dir else root / "course_output" / "executed"
     lectures = sorted((root / "lectures").glob("*.ipynb"))
     labs = sorted((root / "labs").glob("*/*.ipynb"))
@@ -233,6 +260,7 @@ def build_site(
     report = SiteReport(out=out, seconds=0.0)
 
     before = {s: cache.fresh(cache_dir, s) for s in lectures}
+    failures: dict[Path, str] = {}
     if execute:
         entries = cache.get_all(
             cache_dir,
@@ -241,12 +269,16 @@ def build_site(
             run_id=run_id,
             any_run=True,
             on_executing=lambda s: log(f"executing {s.name} (not cached or changed)..."),
+            failures=failures,
         )
     else:
         entries = before
     for source in lectures:
         name = source.stem
-        if entries[source] is None:
+        if source in failures:
+            report.failed[name] = failures[source]
+            log(f"lecture failed: {failures[source]} (its page is marked as failed)")
+        elif entries[source] is None:
             report.not_executed.append(name)
         elif (
             before[source] is not None and before[source].executed_at == entries[source].executed_at
@@ -270,9 +302,8 @@ def build_site(
             _index(readme, [s.stem for s in lectures], [s.stem for s in labs])
         )
         for source in lectures:
-            nbformat.write(
-                lecture_page(source, entries[source], built_at), src / "lectures" / source.name
-            )
+            page = lecture_page(source, entries[source], built_at, failures.get(source))
+            nbformat.write(page, src / "lectures" / source.name)
         for source in labs:
             nbformat.write(lab_page(source), src / "labs" / source.name)
         log(f"building the site with Sphinx into {out}...")
@@ -281,14 +312,35 @@ def build_site(
     return report
 
 
+def check_out(out: Path, legacy_ok: bool = False) -> None:
+    """Raise :class:`SiteError` (one line) unless ``out`` is missing, empty, or a site build
+    (it holds :data:`MARKER`; with ``legacy_ok``, a Sphinx build's ``.buildinfo`` will do)."""
+    out = Path(out)
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise SiteError(f"--out {out} is a file, not a folder: choose a new or empty folder")
+    if not any(out.iterdir()) or (out / MARKER).is_file():
+        return
+    if legacy_ok and (out / ".buildinfo").is_file() and (out / "index.html").is_file():
+        return
+    raise SiteError(
+        f"--out {out} is not empty and is not a site built by `course site` (no {MARKER} in it): "
+        "refusing to replace it; choose a new or empty folder"
+    )
+
+
 def _sphinx(src: Path, out: Path, doctrees: Path) -> None:
     """Run Sphinx's html builder; raise :class:`SiteError` with its messages if it fails."""
     import io
 
     from sphinx.application import Sphinx
 
+    check_out(out, legacy_ok=True)  # checked by build_site too; never delete a stranger's folder
     if out.exists():
         shutil.rmtree(out)
+    out.mkdir(parents=True)
+    (out / MARKER).write_text("Built by `course site`; a later build replaces this folder.\n")
     warnings = io.StringIO()
     try:
         app = Sphinx(

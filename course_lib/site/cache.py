@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import nbformat
+from nbclient.exceptions import CellExecutionError
 
 KEY = "course_execution"
 # Version of what an entry holds; entries of another version count as missing. 2: figures kept
@@ -39,6 +40,34 @@ class Executed:
     executed_at: dt.datetime  # UTC
     seconds: float
     run_id: str | None
+
+
+class LectureFailed(CellExecutionError):
+    """A lecture raised while being executed: which lecture, which cell (1-based, counting every
+    cell), and what it raised. ``str()`` is nbclient's full report; :attr:`summary` is one line."""
+
+    def __init__(self, traceback: str, ename: str, evalue: str, source=None, cell=None):
+        super().__init__(traceback, ename, evalue)
+        self.source, self.cell = (Path(source) if source else None), cell
+
+    def __reduce__(self):
+        return type(self), (self.traceback, self.ename, self.evalue, self.source, self.cell)
+
+    @property
+    def summary(self) -> str:
+        """``NAME.ipynb, cell K: Error: message`` (the message's first line)."""
+        name = self.source.name if self.source else "a lecture"
+        where = f", cell {self.cell}" if self.cell else ""
+        first = (str(self.evalue).strip().splitlines() or [""])[0]
+        return f"{name}{where}: {self.ename}: {first}"
+
+
+def _failed_cell(nb: nbformat.NotebookNode) -> int | None:
+    """1-based index of the first cell holding an error output."""
+    for k, cell in enumerate(nb.cells, start=1):
+        if any(o.get("output_type") == "error" for o in cell.get("outputs", [])):
+            return k
+    return None
 
 
 def source_hash(source: Path) -> str:
@@ -81,7 +110,8 @@ def fresh(cache_dir: Path, source: Path) -> Executed | None:
 
 
 def execute(source: Path, timeout: float) -> tuple[nbformat.NotebookNode, float]:
-    """Execute a copy of ``source`` in a temporary folder; raise on any cell error.
+    """Execute a copy of ``source`` in a temporary folder; raise :class:`LectureFailed` (a
+    ``CellExecutionError`` naming the lecture and the cell) on any cell error.
 
     Data files beside the notebook (anything that is not a notebook) are copied next to it.
 
@@ -106,7 +136,12 @@ def execute(source: Path, timeout: float) -> tuple[nbformat.NotebookNode, float]
         # Pages to read, not a live run: no progress bars; figures drawn inline (as PNG outputs)
         # even when the caller runs headless with MPLBACKEND=Agg, which would drop them.
         env = {**os.environ, "COURSE_PROGRESS": "0", "MPLBACKEND": INLINE_BACKEND}
-        client.execute(env=env)
+        try:
+            client.execute(env=env)
+        except CellExecutionError as error:
+            raise LectureFailed(
+                error.traceback, error.ename, error.evalue, source, _failed_cell(nb)
+            ) from error
         seconds = time.perf_counter() - start
     return nb, seconds
 
@@ -191,7 +226,8 @@ def get_all(
     run_id: str | None = None,
     any_run: bool = True,
     on_executing=None,
-) -> dict[Path, Executed]:
+    failures: dict | None = None,
+) -> dict[Path, Executed | None]:
     """Fresh executions of every source, sharing the work with other processes.
 
     Lectures that another process is executing are skipped and come back to at the end, so two
@@ -201,7 +237,32 @@ def get_all(
     Args:
         timeout_of: ``source -> seconds`` of its per-cell time limit.
         on_executing: called with a source before it may be executed (e.g. to print progress).
+        failures: if given, a lecture that raises (or times out, or kills its kernel) does not
+            stop the others: ``failures[source]`` gets a one-line summary naming the lecture and
+            the cell, and its entry is ``None``. Without it the first failure is raised.
     """
+    from nbclient.exceptions import CellTimeoutError, DeadKernelError
+
+    def attempt(source, wait):
+        try:
+            return get(
+                cache_dir,
+                source,
+                timeout_of(source),
+                run_id=run_id,
+                any_run=any_run,
+                wait=wait,
+            )
+        except (CellExecutionError, CellTimeoutError, DeadKernelError) as error:
+            if failures is None:
+                raise
+            if isinstance(error, LectureFailed):
+                failures[source] = error.summary
+            else:
+                first = (str(error).strip().splitlines() or [""])[0]
+                failures[source] = f"{Path(source).name}: {type(error).__name__}: {first}"
+            return False  # failed: not to be retried
+
     done: dict[Path, Executed] = {}
     todo = list(reversed(sources))
     while todo:
@@ -209,22 +270,13 @@ def get_all(
         for source in todo:
             if on_executing is not None and fresh(cache_dir, source) is None:
                 on_executing(source)
-            entry = get(
-                cache_dir,
-                source,
-                timeout_of(source),
-                run_id=run_id,
-                any_run=any_run,
-                wait=False,
-            )
+            entry = attempt(source, wait=False)
             if entry is None:
                 postponed.append(source)
             else:
-                done[source] = entry
+                done[source] = entry or None
         if postponed == todo:  # all busy elsewhere: wait for the first of them
             source = postponed.pop(0)
-            done[source] = get(
-                cache_dir, source, timeout_of(source), run_id=run_id, any_run=any_run
-            )
+            done[source] = attempt(source, wait=True) or None
         todo = postponed
     return {source: done[source] for source in sources}
