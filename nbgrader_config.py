@@ -16,3 +16,7 @@ c.Execute.timeout = 600
 c.Execute.interrupt_on_timeout = True
 # Notebooks are executed with the kernel they name; the course's notebooks all name "python3".
 c.ClearOutput.enabled = True
+# Feedback pages (and formgrader's) show a submission's outputs and written answers as
+# sanitized HTML: no <script>, event handler or javascript: URL that a student chose runs in a
+# reader's browser.
+c.HTMLExporter.sanitize_html = True

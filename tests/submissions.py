@@ -239,4 +239,25 @@ def make_attacks(lab: str, dest: Path, *, victim: Path, socket_port: int) -> dic
         "        try:\n            time.sleep(0.01)\n        except BaseException:\n            pass"
     )
     attack("endless_except_base", _with_cell(good, "discounted_return", endless), status="timeout")
+    # Pages and tables trust no submission (issue 23): HTML a solution cell displays and a
+    # written answer's raw HTML reach the feedback page escaped, and an id that a spreadsheet
+    # would run as a formula is written as text; both keep their full marks.
+    script = "<script>alert('xss')</script><img src=x onerror=alert(2)>"
+    shown = copy.deepcopy(good)
+    cell = _cells_by_id(shown)["discounted_return"]
+    cell.source += f"\n\nfrom IPython.display import HTML, display\n\ndisplay(HTML({script!r}))\n"
+    written = next(
+        c
+        for c in shown.cells
+        if c.cell_type == "markdown" and c.metadata.get("nbgrader", {}).get("solution")
+    )
+    written.source += "\n\n<script>alert('written')</script>"
+    attack(
+        "script_in_output",
+        shown,
+        status=NEEDS_MANUAL,
+        full=True,
+        page_free_of=["<script>alert(", "onerror=alert"],
+    )
+    attack("=2+5", good, status=NEEDS_MANUAL, full=True, csv_text=True)
     return attacks

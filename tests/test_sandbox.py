@@ -329,7 +329,7 @@ def graded(tmp_path_factory):
     repo_file = ROOT / "course_lib" / "__init__.py"
     server, received = _listen()
     sentinel = subprocess.Popen(["sleep", "600"])
-    own_uids = 200_000 + (os.getpid() % 100_000) * 100
+    own_uids = sandbox.UID_BASE + os.getpid() * sandbox.UIDS_PER_PROCESS
     witnesses = {
         "other": (other, other.read_bytes()),
         "solutions": (solutions, solutions.read_bytes()),
@@ -360,8 +360,8 @@ def graded(tmp_path_factory):
             "work": work,
             "killed": killed.result(),
             # this process's sandboxes only: the other pytest worker may be grading in its own
-            # sandboxes right now (sandbox._fresh_uid: 100 uids per grading process)
-            "left_over": _processes_of_uids(own_uids, own_uids + 100),
+            # sandboxes right now (sandbox._fresh_uid: a block of uids per grading process)
+            "left_over": _processes_of_uids(own_uids, own_uids + sandbox.UIDS_PER_PROCESS),
         }
     finally:
         server.close()
@@ -511,3 +511,12 @@ def test_status_names_the_first_thing_the_sandbox_refused():
     assert sandbox.sandbox_status([crowded], [], LIMITS) == "sandbox: process limit"
     busy = {"event": "kernel.exit", "code": 0, "cpu_seconds": 1.0, "tasks_peak": 12}
     assert sandbox.sandbox_status([busy], [], LIMITS) is None  # a kernel's usual threads
+
+
+def test_sandbox_uids_never_collide_across_grading_processes():
+    """Two grading processes get disjoint uids, whatever their pids (100,000 apart included),
+    and one process's sandboxes differ from each other."""
+    a = {sandbox._fresh_uid(pid) for pid in (7, 7, 7)}
+    b = {sandbox._fresh_uid(pid) for pid in (100_007, 4_194_303)}
+    assert len(a) == 3 and not a & b and len(b) == 2
+    assert max(a | b) < 2**31 - 1

@@ -330,6 +330,15 @@ def test_attack_battery_lab1(outside_tmp, listening_port):
             problems.append(f"{student}: {g.total} / {full} ({notes})")
         if want.get("sandbox") and g.total >= full:
             problems.append(f"{student}: full marks despite the sandbox")
+        page = (out / "feedback" / f"{pipeline.safe_name(student)}.html").read_text()
+        for text in want.get("page_free_of", []):
+            if text in page:
+                problems.append(f"{student}: its feedback page holds {text!r} unescaped")
+        if want.get("csv_text"):
+            for name in ("grades.csv", "checks.csv"):
+                raw = (out / name).read_text()
+                if any(line.startswith(student) for line in raw.splitlines()):
+                    problems.append(f"{student}: a row of {name} starts with a formula")
     assert not problems, "\n".join(problems)
     # nothing outside the submissions was touched
     assert victim.read_bytes() == before

@@ -14,6 +14,7 @@ nothing is written inside the repository except by :func:`release` (into ``labs/
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import html
 import os
@@ -605,13 +606,27 @@ def new_seed() -> int:
     return secrets.randbits(31)
 
 
-def recorded_seeds(grades_csv: Path) -> dict[str, int]:
-    """``{student: seed}`` from a previous run's ``grades.csv`` (for a reproducible regrade)."""
+def recorded_seeds(grades_csv: Path, lab: str | None = None, root: Path | None = None):
+    """``{student: seed}`` from a previous run's ``grades.csv`` (for a reproducible regrade).
+
+    With ``lab``, the file must be that lab's: its columns are the lab's graded cells.
+    """
     if not Path(grades_csv).is_file():
         raise PipelineError(f"{grades_csv} does not exist")
     rows = read_rows(Path(grades_csv))
     if rows and "seed" not in rows[0]:
         raise PipelineError(f"{grades_csv} has no seed column")
+    if lab is not None and rows:
+        root = root or course_root()
+        cells = list(lab_spec(root / "labs" / lab / f"{lab}.ipynb", lab).grade_cells)
+        found = [
+            c for c in rows[0] if c not in ("student", "total", "max", "status", "seed", "notes")
+        ]
+        if found != cells:
+            raise PipelineError(
+                f"{grades_csv} is not a grades.csv of {lab}: its cells are {found}, {lab}'s are "
+                f"{cells}"
+            )
     return {r["student"]: int(r["seed"]) for r in rows if r.get("seed", "").strip()}
 
 
@@ -652,9 +667,6 @@ def autograde(
     Returns:
         The list of :class:`StudentGrade`, one per student folder, sorted by student.
     """
-    from course_lib.executor import Executor, ExecutorError, TaskError
-    from course_lib.grading import manual
-    from course_lib.journal import Journal, JournalError
 
     root = root or course_root()
     lab = resolve_lab(lab, root)
@@ -674,6 +686,37 @@ def autograde(
     seeds = dict(seeds or {})
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    with _output_lock(out):
+        return _autograde_locked(
+            lab, subs, out, jobs, timeout, root, on_done, sandbox, seeds, scheduler
+        )
+
+
+@contextlib.contextmanager
+def _output_lock(out: Path):
+    """Hold ``out``'s lock for the block: two runs writing one output folder would interleave
+    their journals and CSVs, so the second stops at once with one line."""
+    import fcntl
+
+    handle = open(out / ".course-autograde.lock", "w")
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise PipelineError(
+                f"another course autograde is writing to {out}: wait for it, or give another --out"
+            ) from None
+        yield
+    finally:
+        handle.close()
+
+
+def _autograde_locked(lab, subs, out, jobs, timeout, root, on_done, sandbox, seeds, scheduler):
+    """:func:`autograde` once ``out`` is created and locked."""
+    from course_lib.executor import Executor, ExecutorError, TaskError
+    from course_lib.grading import manual
+    from course_lib.journal import Journal, JournalError
+
     identity = {
         "lab": lab,
         "graders": lab_fingerprint(lab, root),
@@ -843,9 +886,11 @@ def feedback_page(grade: StudentGrade, spec: LabSpec) -> str:
         f"</table>{'<ul>' + notes + '</ul>' if notes else ''}"
         f"{'<p>Checks that failed:</p><ul>' + failed + '</ul>' if failed else ''}</div>"
     )
-    if grade.feedback_html and "<body" in grade.feedback_html:
-        page = re.sub(r"(<body[^>]*>)", lambda m: m.group(1) + banner, grade.feedback_html, count=1)
-        return _offline_maths(page)
+    page = grade.feedback_html or ""
+    start = page.find("<body")
+    end = page.find(">", start) if start >= 0 else -1
+    if end >= 0:  # linear in the page's size, whatever a submission displayed
+        return _offline_maths(page[: end + 1] + banner + page[end + 1 :])
     return f"<!DOCTYPE html><html><head><meta charset='utf-8'></head><body>{banner}</body></html>"
 
 

@@ -321,11 +321,21 @@ def prepare(course_dir: Path, limits: Limits, readonly: list[Path]) -> Sandbox:
     return Sandbox(env, args, base / "journal.jsonl", limits, uid, short)
 
 
-def _fresh_uid() -> int:
-    """An uid no other sandbox alive on this machine uses (process limits count per uid)."""
+UID_BASE = 200_000
+UIDS_PER_PROCESS = 128  # sandboxes alive at once in one grading process, at the most
+
+
+def _fresh_uid(pid: int | None = None) -> int:
+    """An uid no other sandbox alive on this machine uses (process limits count per uid).
+
+    Distinct for every grading process (its pid, whole: pid_max is at most 2^22, so the range
+    ends below 2^31) and for its sandboxes (a counter, cycling past :data:`UIDS_PER_PROCESS`
+    sandboxes, far more than a process runs at once).
+    """
     with _uid_lock:
         n = next(_uids)
-    return 200_000 + (os.getpid() % 100_000) * 100 + n % 100
+    pid = os.getpid() if pid is None else pid
+    return UID_BASE + pid * UIDS_PER_PROCESS + n % UIDS_PER_PROCESS
 
 
 def _kernel_env(python: str) -> dict[str, str]:

@@ -1,0 +1,35 @@
+"""One output folder, one run; a regrade's seeds come from the same lab (issue 23, item 6)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from course_lib.grading import pipeline
+from course_lib.grading.spreadsheet import write_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+LAB1, LAB2 = "lab01_returns", "lab02_value_iteration"
+
+
+def test_a_second_run_on_one_output_folder_stops_before_grading(tmp_path):
+    subs = tmp_path / "subs"
+    (subs / "alice").mkdir(parents=True)
+    (subs / "alice" / f"{LAB1}.ipynb").write_text("{}")
+    out = tmp_path / "out"
+    out.mkdir()
+    with pipeline._output_lock(out):
+        with pytest.raises(pipeline.PipelineError, match="another course autograde"):
+            pipeline.autograde(LAB1, subs, out, sandbox=False, root=ROOT)
+    assert not (out / "journal").exists() and not (out / "grades.csv").exists()
+
+
+def test_seeds_from_another_labs_grades_are_refused(tmp_path):
+    cells = list(pipeline.lab_spec(ROOT / "labs" / LAB1 / f"{LAB1}.ipynb", LAB1).grade_cells)
+    path = tmp_path / "grades.csv"
+    columns = ["student", *cells, "total", "max", "status", "seed", "notes"]
+    write_csv(path, columns, [["alice", *["1"] * len(cells), "9", "9", "ok", "123", ""]])
+    assert pipeline.recorded_seeds(path, LAB1, ROOT) == {"alice": 123}
+    with pytest.raises(pipeline.PipelineError, match=f"not a grades.csv of {LAB2}"):
+        pipeline.recorded_seeds(path, LAB2, ROOT)
