@@ -33,3 +33,22 @@ def test_seeds_from_another_labs_grades_are_refused(tmp_path):
     assert pipeline.recorded_seeds(path, LAB1, ROOT) == {"alice": 123}
     with pytest.raises(pipeline.PipelineError, match=f"not a grades.csv of {LAB2}"):
         pipeline.recorded_seeds(path, LAB2, ROOT)
+
+
+def test_the_similarity_report_survives_any_function_in_linear_time():
+    """An 800-term sum once exhausted the syntax tree's recursion and left the class without a
+    similarity.csv; a function of a million tokens must not stall the run."""
+    import time
+
+    from course_lib.grading import similarity
+
+    deep = "def f(x):\n    return " + " + ".join(["x"] * 800) + "\n"
+    assert len(similarity.normalized_tokens(deep)) > 1000
+    huge = "def f(x):\n    return " + " + ".join(["x"] * 500_000) + "\n"
+    start = time.perf_counter()
+    tokens = similarity.normalized_tokens(huge)
+    assert len(tokens) == similarity.MAX_TOKENS
+    pairs = similarity.compare({"f": {"a": huge, "b": huge, "c": deep}}, {})
+    assert time.perf_counter() - start < 20
+    assert {(p.student, p.other) for p in pairs} == {("a", "b")}
+    assert similarity.normalized_tokens("def f(:\n  '''") == []  # broken source: no tokens

@@ -36,31 +36,38 @@ MIN_TOKENS = 40
 _KEEP = set(dir(builtins)) | {"np", "numpy", "torch", "gym", "math"}
 
 
+MAX_TOKENS = 2000  # tokens of a function that are compared (lab functions have a few hundred)
+
+
 def normalized_tokens(source: str) -> list[str]:
-    """The tokens of ``source`` without comments or docstrings, local names replaced by ``_``."""
+    """The tokens of ``source`` without comments or docstrings, local names replaced by ``_``.
+
+    Read by the tokenizer alone, in one pass (no syntax tree, whose recursion an 800-term sum
+    exhausts), and cut at :data:`MAX_TOKENS`: whatever a submission holds, this takes linear
+    time and never raises.
+    """
+    tokens: list[str] = []
+    block_start = True  # after a ``:`` line and its INDENT a lone string is a docstring
     try:
-        tree = ast.parse(textwrap.dedent(source))
-    except SyntaxError:
+        for tok in tokenize.generate_tokens(io.StringIO(textwrap.dedent(source)).readline):
+            if tok.type in (token.COMMENT, token.NL, token.ENDMARKER):
+                continue
+            if tok.type in (token.NEWLINE, token.INDENT, token.DEDENT):
+                block_start = tok.type == token.INDENT or (
+                    block_start and tok.type != token.NEWLINE
+                )
+                continue
+            if tok.type == token.STRING and block_start:
+                continue  # a docstring (its NEWLINE follows and ends the block's start)
+            block_start = False
+            if tok.type == token.NAME and not keyword.iskeyword(tok.string):
+                tokens.append(tok.string if tok.string in _KEEP else "_")
+            else:
+                tokens.append(tok.string)
+            if len(tokens) >= MAX_TOKENS:
+                break
+    except (tokenize.TokenError, SyntaxError, ValueError):
         return []
-    for node in ast.walk(tree):  # drop docstrings
-        body = getattr(node, "body", None)
-        if (
-            isinstance(body, list)
-            and body
-            and isinstance(body[0], ast.Expr)
-            and isinstance(getattr(body[0], "value", None), ast.Constant)
-            and isinstance(body[0].value.value, str)
-        ):
-            body.pop(0)
-    text = ast.unparse(tree)
-    tokens = []
-    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
-        if tok.type in (token.COMMENT, token.NL, token.NEWLINE, token.INDENT, token.DEDENT):
-            continue
-        if tok.type == token.NAME and not keyword.iskeyword(tok.string):
-            tokens.append(tok.string if tok.string in _KEEP else "_")
-        elif tok.type != token.ENDMARKER:
-            tokens.append(tok.string)
     return tokens
 
 
