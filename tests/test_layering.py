@@ -19,7 +19,7 @@ ALLOWED = {
     "cli": {"envs", "viz", "dp", "rl", "oc", "smoothing", "robots", "compare", "grading", "site"},
 }
 # Modules at the bottom, beside the rooms: any room may import them, they import no course_lib.
-BOTTOM = {"executor", "journal"}
+BOTTOM = {"executor", "journal", "claims"}
 
 
 def imported_rooms(path: Path) -> set[str]:
