@@ -1,4 +1,4 @@
-"""Optimal control: Pinocchio models, a differentiable simulator and trajectory optimization.
+"""Optimal control: Pinocchio models, a differentiable simulator, trajectory optimization, LQR, DDP.
 
 - :mod:`.models`: the cart-pole and the pendulum built in code;
 - :mod:`.simulator`: semi-implicit Euler on ``pin.aba`` with dry friction, and its Jacobians;
@@ -6,5 +6,9 @@
 - :mod:`.batched`: the cart-pole in closed form, batched over samples (for zero-order smoothing);
 - :mod:`.tasks`: ready-made tasks (smooth and dry-friction cart-pole, swing-up, pendulum);
 - :mod:`.optimize`: gradient descent and Adam on the control sequence;
-- :mod:`.gauss_newton`: Gauss-Newton (Levenberg-Marquardt) on the same least-squares loss.
+- :mod:`.gauss_newton`: Gauss-Newton (Levenberg-Marquardt) on the same least-squares loss;
+- :mod:`.lqr`: linearization about upright (Pinocchio derivatives, finite differences), the
+  discrete Riccati equation, and LQR balancers of the cart-pole and the Upkie-like model;
+- :mod:`.ddp`: box-constrained DDP (control limits, Tassa et al. 2014) on the swing-up and the
+  Upkie-like model.
 """
