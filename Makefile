@@ -10,7 +10,7 @@ SOURCES := $(wildcard course_lib graders tests benchmarks lectures solutions lab
 export MPLBACKEND := Agg
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test test-second-cpu lint format clean site git-filter browser edition-check sandbox-tool student-jupyter
+.PHONY: demo test test-second-cpu hub lint format clean site git-filter browser edition-check sandbox-tool student-jupyter
 
 # `course autograde` runs each submission in bubblewrap: install it where we can (root with
 # apt-get, as in CI), else say so and carry on (students never need it). Order-only: checking is
@@ -34,12 +34,15 @@ $(STAMP): pyproject.toml constraints.txt | sandbox-tool
 
 # The student edition has no use for nbgrader's instructor controls (Validate button, Nbgrader
 # menu, Create Assignment, formgrader): they are switched off in its own environment.
+# The student-side assignment list (fetch, submit, fetch feedback through a hub's exchange) stays.
 student-jupyter:
-	$(BIN)/jupyter labextension disable --level=sys_prefix @jupyter/nbgrader >/dev/null 2>&1
-	for e in formgrader validate_assignment assignment_list course_list; do \
+	for p in formgrader create-assignment course-list validate-assignment; do \
+		$(BIN)/jupyter labextension disable --level=sys_prefix @jupyter/nbgrader:$$p >/dev/null 2>&1 || exit 1; \
+	done
+	for e in formgrader validate_assignment course_list; do \
 		$(BIN)/jupyter server extension disable --sys-prefix nbgrader.server_extensions.$$e >/dev/null 2>&1 || exit 1; \
 	done
-	@echo "nbgrader's instructor controls are off in this student edition"
+	@echo "nbgrader's instructor controls are off in this student edition (the assignment list stays)"
 
 # Notebook outputs never land in git: .gitattributes sends every .ipynb through nbstripout on
 # `git add` (git runs the filter from the top of the work tree, so each work tree uses its own
@@ -63,6 +66,18 @@ browser:
 			echo "error: chromium not found; the browser tests need it (apt-get install chromium)"; exit 1; \
 		fi; }
 
+# `course hub` (docs/hub.md): configurable-http-proxy from the npm registry, inside the venv
+# (git-ignored); it needs Node.js 20 or later.
+HUB_NODE := $(VENV)/hub-node
+CHP_VERSION := 5.3.0
+hub: $(STAMP)
+	@command -v npm >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs npm >/dev/null; \
+	  else echo "error: npm not found; course hub needs Node.js 20+ (apt-get install nodejs npm)"; exit 1; fi; }
+	@test -x $(HUB_NODE)/node_modules/.bin/configurable-http-proxy || \
+	  npm install --prefix $(HUB_NODE) --no-audit --no-fund --no-save configurable-http-proxy@$(CHP_VERSION)
+
 # The course website, offline, from the executed-lecture cache (course_output/site/index.html).
 site: $(STAMP)
 	$(BIN)/course site
@@ -75,7 +90,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check $(SOURCES)
 
 # Two workers: notebooks and autograding runs spread over both cores.
-test: lint browser
+test: lint browser $(if $(wildcard solutions),hub)
 	$(BIN)/python -m pytest -n 2 --durations=25
 
 # The second CPU path (issue 24): the lectures' claims and the labs' gates again, with numpy and

@@ -1,4 +1,4 @@
-"""The ``course`` command: demo, lab, release, validate, autograde, bench and site.
+"""The ``course`` command: demo, lab, release, validate, autograde, bench, site, hub and collect.
 
 Every error caused by the user's input (a missing lab, folder or notebook, a bad flag) is reported
 as one line on stderr with exit status 2, never as a traceback; so is a closed output pipe
@@ -24,6 +24,7 @@ BENCH_MODULES = {
     "graders": "benchmarks.bench_graders",  # soundness: references rejected, mutants passed
     "labs": "benchmarks.bench_labs",  # what autograding one submission of each lab costs
     "robots": "course_lib.robots.bench",
+    "ddp": "benchmarks.bench_ddp",  # box-DDP against Crocoddyl's box-FDDP (instructor edition)
 }
 BENCH_TOPICS = tuple(BENCH_MODULES)
 
@@ -221,6 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--seeds", type=int, default=None, help="seeds per method, for benchmarks that take it (rl)"
     )
     bench.add_argument("--out", type=Path, default=None, help="where to write the JSON")
+
+    from course_lib.cli import collect, hub
+
+    hub.add_parser(sub)
+    collect.add_parser(sub)
     return parser
 
 
@@ -391,7 +397,7 @@ def cmd_autograde(args) -> int:
         + (f"on the Dask cluster {where}..." if where else f"with {args.jobs} job(s)..."),
         flush=True,
     )
-    seeds = recorded_seeds(args.seeds_from) if args.seeds_from else None
+    seeds = recorded_seeds(args.seeds_from, lab) if args.seeds_from else None
     grades = autograde(
         lab,
         args.submissions,
@@ -439,6 +445,18 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_hub(args) -> int:
+    from course_lib.cli.hub import cmd_hub as run
+
+    return run(args)
+
+
+def cmd_collect(args) -> int:
+    from course_lib.cli.collect import cmd_collect as run
+
+    return run(args)
+
+
 COMMANDS = {
     "demo": cmd_demo,
     "lab": cmd_lab,
@@ -447,4 +465,6 @@ COMMANDS = {
     "autograde": cmd_autograde,
     "bench": cmd_bench,
     "site": cmd_site,
+    "hub": cmd_hub,
+    "collect": cmd_collect,
 }

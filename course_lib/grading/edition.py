@@ -28,6 +28,7 @@ INSTRUCTOR_ONLY_TESTS = re.compile(
 LEFT_OUT_TESTS = {
     "test_notebooks.py",
     "test_browser.py",
+    "test_hub.py",  # a class on a JupyterHub: the instructor's
     "test_site.py",
     "test_sandbox.py",
     "test_executor.py",
