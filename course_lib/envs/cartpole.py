@@ -232,7 +232,47 @@ class CartPoleDryFrictionModel(CartPoleContinuousModel):
 
 
 class CartPoleEnv(ModelEnv):
-    """``course/CartPole-v1``: Gymnasium's CartPole-v1, bit for bit (see :class:`CartPoleModel`)."""
+    """``course/CartPole-v1``: Gymnasium's CartPole-v1, bit for bit (see :class:`CartPoleModel`).
+
+    ## Action Space
+
+    ``Discrete(2)``: 0 pushes the cart left, 1 right, with ``force_mag`` = 10 N.
+
+    ## Observation Space
+
+    ``Box(4,)`` float32, the state ``[x, x_dot, theta, theta_dot]`` (m, m/s, rad, rad/s); theta = 0
+    upright, positive clockwise.
+
+    ## Rewards
+
+    1 per step, the terminating one included; 0 (with a warning) if stepped after termination.
+
+    ## Starting State
+
+    Every state variable uniform in ``[-0.05, 0.05]`` (``reset(options={"state": ...})`` or
+    ``"state_sampler"`` to choose).
+
+    ## Episode End
+
+    Terminated when ``|theta| > 12`` deg or ``|x| > 2.4`` m; truncated after 500 steps
+    (``max_episode_steps``, ``gym.make``'s TimeLimit or the batched env's own counter).
+
+    ## Arguments
+
+    ``gym.make("course/CartPole-v1", **params)``: any field of :class:`CartPoleParams`
+    (``gravity``, ``masscart``, ``masspole``, ``length``, ``force_mag``, ``tau``);
+    ``render_mode="rgb_array"``. ``gym.make_vec(..., num_envs=N)`` gives the batched numpy env.
+
+    ## Version History
+
+    * v1 (2026-12-12): initial version, Gymnasium's ``CartPole-v1`` bit for bit (same constants,
+      same floating-point operations) on single and batched envs.
+    * 2026-12-15: per-episode ``params``, ``param_sampler``,
+      ``state`` and ``state_sampler`` reset options, ``info["state"]``, validated parameters; an
+      out-of-range, wrongly shaped or NaN action raises ``ValueError``.
+    * 2026-12-23 (same id): reward 0 and Gymnasium's warning when stepped after termination
+      without a reset (it was 1), as Gymnasium's ``CartPole-v1``.
+    """
 
     def __init__(self, render_mode: str | None = None, **params):
         super().__init__(CartPoleModel(CartPoleParams(**params)), render_mode=render_mode)
@@ -248,7 +288,39 @@ class CartPoleVectorEnv(ModelVectorEnv):
 
 
 class CartPoleContinuousEnv(ModelEnv):
-    """``course/CartPoleContinuous-v0`` (see :class:`CartPoleContinuousModel`)."""
+    """``course/CartPoleContinuous-v0`` (see :class:`CartPoleContinuousModel`).
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,))`` float32: the cart force is ``force_mag * a`` N (``force_mag`` = 10 N).
+
+    ## Observation Space
+
+    As ``course/CartPole-v1``: ``Box(4,)`` float32, ``[x, x_dot, theta, theta_dot]``.
+
+    ## Rewards
+
+    As ``course/CartPole-v1``: 1 per step; 0 (with a warning) if stepped after termination.
+
+    ## Starting State
+
+    As ``course/CartPole-v1``: uniform in ``[-0.05, 0.05]^4``.
+
+    ## Episode End
+
+    As ``course/CartPole-v1``: ``|theta| > 12`` deg or ``|x| > 2.4`` m; truncated after 500 steps.
+
+    ## Arguments
+
+    Any field of :class:`CartPoleParams`; ``render_mode="rgb_array"``; ``gym.make_vec`` batches.
+
+    ## Version History
+
+    * v0 (2026-12-12): initial version (``course/CartPole-v1``'s dynamics with a continuous force).
+    * 2026-12-15: the environment contract's reset options
+      and ``info["state"]``; an out-of-range, wrongly shaped or NaN action raises ``ValueError``.
+    * 2026-12-23 (same id): reward 0 and a warning when stepped after termination (it was 1).
+    """
 
     def __init__(self, render_mode: str | None = None, **params):
         super().__init__(CartPoleContinuousModel(CartPoleParams(**params)), render_mode)
@@ -267,7 +339,41 @@ class CartPoleContinuousVectorEnv(ModelVectorEnv):
 
 
 class CartPoleDryFrictionEnv(ModelEnv):
-    """``course/CartPoleDryFriction-v0`` (see :class:`CartPoleDryFrictionModel`)."""
+    """``course/CartPoleDryFriction-v0`` (see :class:`CartPoleDryFrictionModel`).
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,))`` float32: applied cart force ``force_mag * a`` N, before dry friction.
+
+    ## Observation Space
+
+    As ``course/CartPole-v1``: ``Box(4,)`` float32, ``[x, x_dot, theta, theta_dot]``.
+
+    ## Rewards
+
+    As ``course/CartPole-v1``: 1 per step; 0 (with a warning) if stepped after termination.
+
+    ## Starting State
+
+    As ``course/CartPole-v1``: uniform in ``[-0.05, 0.05]^4``.
+
+    ## Episode End
+
+    As ``course/CartPole-v1``: ``|theta| > 12`` deg or ``|x| > 2.4`` m; truncated after 500 steps.
+
+    ## Arguments
+
+    ``friction``: the Coulomb coefficient mu of the cart on the track (default 0.2, a static
+    friction force of 2.16 N; 0 gives ``course/CartPoleContinuous-v0`` exactly); any other field of
+    :class:`CartPoleParams`; ``render_mode="rgb_array"``; ``gym.make_vec`` batches.
+
+    ## Version History
+
+    * v0 (2026-12-12): initial version (velocity-level Coulomb friction with stiction).
+    * 2026-12-15: the environment contract's reset options
+      and ``info["state"]``; an out-of-range, wrongly shaped or NaN action raises ``ValueError``.
+    * 2026-12-23 (same id): reward 0 and a warning when stepped after termination (it was 1).
+    """
 
     def __init__(self, render_mode: str | None = None, friction: float = 0.2, **params):
         model = CartPoleDryFrictionModel(CartPoleParams(friction=friction, **params))

@@ -83,6 +83,43 @@ class CubeLiftEnv(gym.Env):
 
     :meth:`rollout_open_loop` replays control sequences from a state and returns the final cube
     poses: the black box that randomized smoothing differentiates.
+
+    ## Action Space
+
+    ``Box(-1, 1, (2,))`` float32: ``[a_lift, a_grip]`` (above); outside it, wrongly shaped or NaN
+    raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(9,)`` float32: cube position (m), cube linear velocity (m/s), carriage height (m), finger
+    distances (m).
+
+    ## Rewards
+
+    ``-|z_cube - z_target|`` in m per step, ``z_target`` = 0.125 m.
+
+    ## Starting State
+
+    The default state above (cube at rest on the table, fingers open), or ``"state"`` /
+    ``"state_sampler"``.
+
+    ## Episode End
+
+    Terminated on success (the cube within 1 cm of the target height) or failure (the cube below
+    z = -0.05 m, off the table); truncated after 60 steps (3 s) by ``gym.make``.
+
+    ## Arguments
+
+    ``render_mode="rgb_array"``; per-episode :class:`CubeLiftParams` (``cube_mass``,
+    ``cube_friction``) through the reset options.
+
+    ## Version History
+
+    * v0 (2026-12-12): initial version.
+    * 2026-12-15: an out-of-range, wrongly shaped or NaN action
+      raises ``ValueError``.
+    * 2026-12-23 (same id): the environment contract's reset options (``state_sampler``,
+      ``params``, ``param_sampler``; unknown ones raise ``ValueError``) and ``info["state"]``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}

@@ -261,16 +261,61 @@ class UpkieLikeModel(BatchedModel):
         )
 
 
+def tip_position(obs: np.ndarray, leg_length: float = LEG_LENGTH) -> np.ndarray:
+    """Ground position of the tip of the leg, ``p + l sin(pitch)`` in m; obs ``(n, 4)`` -> ``(n,)``."""
+    return obs[:, 1] + leg_length * np.sin(obs[:, 0])
+
+
 def tip_reward(obs: np.ndarray, leg_length: float = LEG_LENGTH, sigma: float = REWARD_SIGMA):
-    """Slides' reward ``exp(-(p_tip / sigma)^2)``, ``p_tip = p + l sin(pitch)``; obs ``(n, 4)``."""
-    p_tip = obs[:, 1] + leg_length * np.sin(obs[:, 0])
-    return np.exp(-np.square(p_tip / sigma))
+    """Slides' reward ``exp(-(p_tip / sigma)^2)``, ``p_tip`` the :func:`tip_position`; obs
+    ``(n, 4)`` -> ``(n,)``. The course's one tip reward: the env's, and behind
+    :func:`course_lib.robots.rewards.tip_reward` (which checks its input first)."""
+    return np.exp(-np.square(tip_position(obs, leg_length) / sigma))
 
 
 class UpkieLikeEnv(ModelEnv):
-    """``course/UpkieLike-v0`` (see the module docstring). Keyword arguments go to
-    :class:`UpkieParams` (``leg_length``, ``ground_damping``, ...) or to the model (``init_pitch``,
-    ``init_pitch_rate``, ``reward_sigma``, ``fall_pitch``)."""
+    """``course/UpkieLike-v0`` (see the module docstring).
+
+    ## Action Space
+
+    ``Box(-3, 3, (1,))`` float32: the commanded ground velocity in m/s (Upkie's
+    ``max_ground_velocity``); outside it, wrongly shaped or NaN raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(4,)`` float32, the state ``[pitch, ground_position, pitch_rate, ground_velocity]`` (rad,
+    m, rad/s, m/s), Upkie's pendulum observation.
+
+    ## Rewards
+
+    :func:`tip_reward`, ``exp(-(p_tip / sigma)^2)`` with ``p_tip = p + leg_length sin(pitch)`` and
+    ``sigma = reward_sigma`` = 0.05 m: 1 when the leg's tip stands above the start.
+
+    ## Starting State
+
+    Pitch and pitch rate uniform in ``[-init_pitch, init_pitch]`` and ``[-init_pitch_rate,
+    init_pitch_rate]`` (0.05 rad, 0.05 rad/s); ground position and velocity 0.
+
+    ## Episode End
+
+    Terminated when ``|pitch| > fall_pitch`` (1 rad, Upkie's fall detection); truncated after
+    2000 steps (10 s at 200 Hz).
+
+    ## Arguments
+
+    Keyword arguments go to :class:`UpkieParams` (``leg_length``, ``wheel_radius``,
+    ``body_mass``, ``actuator_time_constant``, ``ground_damping``, ...) or to the model
+    (``init_pitch``, ``init_pitch_rate``, ``reward_sigma``, ``fall_pitch``);
+    ``render_mode="rgb_array"``; ``gym.make_vec(..., num_envs=N)`` gives the batched numpy env.
+
+    ## Version History
+
+    * v0 (2026-12-12): initial version (constants from ``upkie_description``'s URDF, ground
+      damping, 4 semi-implicit substeps per 5 ms step).
+    * 2026-12-15: the environment contract's reset options,
+      ``info["state"]``, ``dt`` from the model; an out-of-range, wrongly shaped or NaN action
+      raises ``ValueError``.
+    """
 
     def __init__(self, render_mode: str | None = None, **kwargs):
         super().__init__(_make_model(kwargs), render_mode)

@@ -163,7 +163,48 @@ _TIRE_RADIUS = 0.05
 
 
 class UpkiePyBulletEnv(gym.Env):
-    """Upkie in PyBullet, headless and unregulated (see the module docstring)."""
+    """``course/UpkiePyBullet-v0``: Upkie in PyBullet, headless and unregulated (see the module
+    docstring).
+
+    ## Action Space
+
+    ``Box(-3, 3, (1,))`` float32: the commanded ground velocity in m/s, as ``course/UpkieLike-v0``;
+    outside it, wrongly shaped or NaN raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(4,)`` float32, ``[pitch, ground_position, pitch_rate, ground_velocity]`` (rad, m, rad/s,
+    m/s), upkie's ``Upkie-PyBullet-Pendulum`` observation.
+
+    ## Rewards
+
+    ``course/UpkieLike-v0``'s tip reward, ``exp(-(p_tip / 0.05)^2)``, ``p_tip = p + 0.58 sin(pitch)``.
+
+    ## Starting State
+
+    Wheels on the ground, pitch and pitch rate uniform in ``[-0.05, 0.05]``; ``"state"`` or
+    ``"state_sampler"`` to choose (ground position 0: upkie's odometry restarts on reset).
+
+    ## Episode End
+
+    Terminated when ``|pitch| > 1`` rad (upkie's fall detection); truncated after 2000 steps by
+    ``gym.make``'s TimeLimit.
+
+    ## Arguments
+
+    ``inertia_variation`` (default 0: every link mass and inertia scaled by a factor uniform in
+    ``[1 - v, 1 + v]`` at each reset), ``render_mode="rgb_array"``; per-episode
+    :class:`UpkiePyBulletParams` through the reset options.
+
+    ## Version History
+
+    * v0 (2026-12-12): initial version (an adapter over upkie's ``Upkie-PyBullet-Pendulum``).
+    * 2026-12-15: one PyBullet client per env (several in a
+      process); an out-of-range, wrongly shaped or NaN action raises ``ValueError``.
+    * 2026-12-23 (same id): the environment contract's reset options (``state_sampler``,
+      ``params``, ``param_sampler`` for the parameters PyBullet exposes; others raise
+      ``ValueError``), ``info["state"]``, ``dt`` from the env.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
     dt = 1.0 / FREQUENCY  # s, control period

@@ -14,9 +14,16 @@ random parameters) for those envs at that step.
 - :class:`AccelerationAction`: the action is a ground acceleration, integrated into a bounded
   velocity command (Upkie's PPO balancer: |a| <= 10 m/s^2, |v| <= 2 m/s).
 - :class:`RescaleAction`: the agent acts in ``[-1, 1]``.
-- :class:`ActionDelay`: the env receives the action of ``n`` steps ago.
+- :class:`ActionDelay`: the env receives the action of ``n`` steps ago (its memory a
+  :class:`DelayLine`, the course's one delay).
 - :class:`DomainRandomization`: model parameters (masses, lengths, friction, actuator time
-  constant, ...) scaled by uniform random factors at each reset.
+  constant, ...) scaled by uniform random factors at each reset (the course's one randomization
+  wrapper; ``course_lib.robots.wrappers.Randomization`` extends it).
+
+Why not Gymnasium's: ``RescaleAction`` differs from Gymnasium's in the last bit of the command
+(measured, see the class), and the labs' trained policies depend on these numbers; Gymnasium has
+no low-pass, history, acceleration, delay or randomization wrapper, and its vector wrappers are a
+second copy of the single ones, where these hold per-env memory written once on batches.
 
 Random streams. Each stochastic wrapper class has its own stream number ``k`` (:attr:`BatchedWrapper.stream`):
 ``reset(seed=s)`` reseeds an instance's generator from ``[s, k]``. Several instances of one class
@@ -444,6 +451,12 @@ class RescaleAction(BatchedWrapper):
     """The agent acts in ``[-1, 1]``; the env receives ``low + (a + 1) (high - low) / 2``.
 
     An action outside ``[-1, 1]`` maps outside the env's space, and the env raises ``ValueError``.
+
+    Not Gymnasium's ``RescaleAction``: measured on ``course/UpkieLike-v0`` (``[-3, 3]`` m/s,
+    float32 actions uniform in ``[-1, 1]``), Gymnasium's computes ``(a - intercept) / gradient``
+    with a float32 gradient of 1/3, which differs from this float64 formula in the last bit
+    (2.4e-7 m/s) on a third of the actions, and returns float64 for a float64 action; the
+    labs' trained policies and recorded runs depend on these commands.
     """
 
     def bind(self, n, obs_space, act_space):
@@ -480,7 +493,7 @@ class ActionDelay(BatchedWrapper):
 
     def bind(self, n, obs_space, act_space):
         _box_check(act_space, "ActionDelay")
-        self.line = np.zeros((self.delay + 1, n, *act_space.shape), dtype=act_space.dtype)
+        self.line = DelayLine(self.delay, n, act_space)
         self.delays = np.full(n, self.delay)
         return super().bind(n, obs_space, act_space)
 
@@ -488,7 +501,7 @@ class ActionDelay(BatchedWrapper):
         self.rng = np.random.default_rng(self.seed_words(seed))
 
     def _restart(self, mask):
-        self.line[:, mask] = 0
+        self.line.clear(mask)
         if self.randomize:
             self.delays[mask] = self.rng.integers(0, self.delay + 1, size=int(mask.sum()))
 
@@ -500,9 +513,33 @@ class ActionDelay(BatchedWrapper):
     def act(self, action, fresh):
         if fresh.any():
             self._restart(fresh)
+        return self.line.push(action, self.delays)
+
+
+class DelayLine:
+    """The per-env memory of a control delay (not a wrapper): the last ``max_delay + 1`` actions
+    of ``n`` envs, the oldest first. :class:`ActionDelay` and the robots' ``Randomization``
+    both hold their delays in one.
+
+    ``push(action (n, ...), delays (n,) int)`` appends the newest actions and returns, for each
+    env ``i``, the action given ``delays[i]`` steps earlier (zeros before the episode's first);
+    ``clear(mask)`` empties the line of the envs in ``mask`` (all by default).
+    """
+
+    def __init__(self, max_delay: int, n: int, act_space):
+        self.line = np.zeros((max_delay + 1, n, *act_space.shape), dtype=act_space.dtype)
+
+    @property
+    def max_delay(self) -> int:
+        return len(self.line) - 1
+
+    def clear(self, mask=slice(None)):
+        self.line[:, mask] = 0
+
+    def push(self, action, delays) -> np.ndarray:
         self.line = np.roll(self.line, -1, axis=0)
         self.line[-1] = action
-        return self.line[self.delay - self.delays, np.arange(self.n)]
+        return self.line[self.max_delay - delays, np.arange(self.line.shape[1])]
 
 
 class DomainRandomization(BatchedWrapper):
@@ -519,6 +556,11 @@ class DomainRandomization(BatchedWrapper):
     The values go in through ``reset(options={"param_sampler": ...})`` (the environment
     contract): the wrapper never writes into the model, the factors apply to the nominal values,
     and nothing outlives the env. Batched envs get one value per env.
+
+    The course's one randomization wrapper: the robots room's ``Randomization`` is this one with
+    factor ranges, a pluggable sampler, a curriculum level, a randomized control delay (a
+    :class:`DelayLine`) and a pitch bias; a subclass overrides :meth:`parameter_names` and
+    :meth:`draw`.
     """
 
     stream = 3
@@ -531,15 +573,20 @@ class DomainRandomization(BatchedWrapper):
         self.rng, self._seed = np.random.default_rng(seed), seed
         super().__init__(env)
 
+    def parameter_names(self) -> list[str]:
+        """The model parameters this wrapper randomizes."""
+        return list(self.scales)
+
     def bind(self, n, obs_space, act_space):
-        self.nominal = nominal_values(self.env, self.scales, "DomainRandomization")
+        self.nominal = nominal_values(self.env, self.parameter_names(), type(self).__name__)
         return super().bind(n, obs_space, act_space)
 
     def reseed(self, seed):
         self.rng = np.random.default_rng(self.seed_words(seed))
 
     def draw(self, n: int) -> dict[str, np.ndarray]:
-        """``{name: (n,)}`` parameter values for ``n`` envs starting an episode."""
+        """``{name: (n,)}`` parameter values for ``n`` envs starting an episode (the env calls
+        it, at each reset and autoreset)."""
         return {
             name: self.nominal[name] * self.rng.uniform(1.0 - s, 1.0 + s, size=n)
             for name, s in self.scales.items()

@@ -163,17 +163,6 @@ def _name_non_finite(losses: dict[str, torch.Tensor], where: str) -> None:
     check_finite("train/loss", math.nan, where)
 
 
-def clip_grad_norm(params: list[torch.Tensor], max_norm: float) -> None:
-    """Scale the gradients in place so that their global L2 norm is at most ``max_norm``.
-
-    Same result as ``torch.nn.utils.clip_grad_norm_``, in four tensor operations (it runs once
-    per minibatch, so its overhead matters for small networks).
-    """
-    grads = [p.grad for p in params if p.grad is not None]
-    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
-    torch._foreach_mul_(grads, torch.clamp(max_norm / (total + 1e-6), max=1.0))
-
-
 def _update(policy, optimizer, batch: Batch, config, fns, lr, clip, rng) -> dict[str, float]:
     """Minibatch epochs of Adam on the batch; returns the SB3-named training metrics."""
     for group in optimizer.param_groups:
@@ -210,11 +199,6 @@ def _update(policy, optimizer, batch: Batch, config, fns, lr, clip, rng) -> dict
                     },
                     where,
                 )
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if config.max_grad_norm:
-                clip_grad_norm(params, config.max_grad_norm)
-            optimizer.step()
             with torch.no_grad():
                 if batch.old_log_probs is not None:
                     log_ratio = logp - batch.old_log_probs[idx]
@@ -223,10 +207,17 @@ def _update(policy, optimizer, batch: Batch, config, fns, lr, clip, rng) -> dict
                     sums["clip"].append(((torch.exp(log_ratio) - 1.0).abs() > clip).float().mean())
                 for key, value in (("pg", pg), ("vf", vf), ("ent", ent), ("loss", loss)):
                     sums[key].append(value.detach())
+            # SB3's order: a minibatch whose KL to the rollout's policy is already past
+            # 1.5 target_kl stops the epochs before its step (its metrics are still logged).
             if config.target_kl is not None and sums["kl"]:
                 if sums["kl"][-1].item() > 1.5 * config.target_kl:
                     stop = True
                     break
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if config.max_grad_norm:
+                torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm)
+            optimizer.step()
         if stop:
             break
     for _ in range(config.value_steps if use_value else 0):
@@ -235,7 +226,7 @@ def _update(policy, optimizer, batch: Batch, config, fns, lr, clip, rng) -> dict
         optimizer.zero_grad(set_to_none=True)
         (config.vf_coef * vf).backward()
         if config.max_grad_norm:
-            clip_grad_norm(params, config.max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(params, config.max_grad_norm)
         optimizer.step()
     mean = {k: (torch.stack(v).mean().item() if v else math.nan) for k, v in sums.items()}
     metrics = {

@@ -4,20 +4,24 @@ A reward function is ``reward_fn(obs, action, prev_action) -> (n,)`` with ``obs`
 state reached (``[pitch, ground position, pitch rate, ground velocity]``, rad, m, rad/s, m/s),
 ``action`` and ``prev_action`` the ``(n, 1)`` ground-velocity commands (m/s) sent to the robot at
 this step and at the previous one.
+
+The tip reward and its constants are the env's own (:func:`course_lib.envs.upkie_like.tip_reward`,
+``LEG_LENGTH`` = 0.58 m, ``SIGMA`` = ``REWARD_SIGMA`` = 0.05 m): one formula for the env's reward
+and the pipeline's. The functions here take any array-like and compute in float64.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-LEG_LENGTH = 0.58  # m, Upkie's reward and MPC balancer
-SIGMA = 0.05  # m
+from course_lib.envs import upkie_like
+from course_lib.envs.upkie_like import LEG_LENGTH
+from course_lib.envs.upkie_like import REWARD_SIGMA as SIGMA
 
 
 def tip_position(obs: np.ndarray, leg_length: float = LEG_LENGTH) -> np.ndarray:
     """Ground position of the tip of the leg, ``p + l sin(pitch)`` in m; obs ``(n, 4)`` -> ``(n,)``."""
-    obs = np.asarray(obs, dtype=np.float64)
-    return obs[:, 1] + leg_length * np.sin(obs[:, 0])
+    return upkie_like.tip_position(np.asarray(obs, dtype=np.float64), leg_length)
 
 
 def tip_velocity(obs: np.ndarray, leg_length: float = LEG_LENGTH) -> np.ndarray:
@@ -34,7 +38,7 @@ def tip_reward(obs: np.ndarray, leg_length: float = LEG_LENGTH, sigma: float = S
     obs = np.asarray(obs, dtype=np.float64)
     if obs.ndim != 2 or obs.shape[1] < 4:
         raise ValueError(f"tip_reward: obs must have shape (n, 4), got {obs.shape}")
-    return np.exp(-np.square(tip_position(obs, leg_length) / sigma))
+    return upkie_like.tip_reward(obs, leg_length, sigma)
 
 
 def slides_reward(obs, action=None, prev_action=None, sigma: float = SIGMA) -> np.ndarray:

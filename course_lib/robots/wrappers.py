@@ -1,9 +1,11 @@
 """Wrappers of the balancer pipeline whose core is a pluggable function.
 
-They are :class:`~course_lib.envs.wrappers.BatchedWrapper`s like those of
-:mod:`course_lib.envs.wrappers` (written once on batches, a ``gymnasium.Wrapper`` on a single env
-and a ``gymnasium.vector.VectorWrapper`` on a batched one, NEXT_STEP autoreset handled) and call the functions of
-:mod:`course_lib.robots.components`, or a student's versions of them:
+They extend the :class:`~course_lib.envs.wrappers.BatchedWrapper`s of :mod:`course_lib.envs.wrappers`
+(written once on batches, a ``gymnasium.Wrapper`` on a single env and a
+``gymnasium.vector.VectorWrapper`` on a batched one, NEXT_STEP autoreset handled): ``History`` is
+an ``ObservationHistory``, ``LowPass`` a ``LowPassAction``, ``Randomization`` a
+``DomainRandomization``; they call the functions of :mod:`course_lib.robots.components`, or a
+student's versions of them:
 
 - :class:`History`: the last ``k`` (observation, action) pairs, updated by ``push_fn``;
 - :class:`LowPass`: a low-pass filter on the command, stepped by ``step_fn``;
@@ -17,11 +19,10 @@ import numpy as np
 from gymnasium.vector import VectorEnv, VectorWrapper
 
 from course_lib.envs.wrappers import (
-    BatchedWrapper,
+    DelayLine,
+    DomainRandomization,
     LowPassAction,
     ObservationHistory,
-    add_param_sampler,
-    nominal_values,
 )
 from course_lib.robots.components import low_pass_step, push_history, sample_randomization
 
@@ -85,7 +86,7 @@ class LowPass(LowPassAction):
         return self.y.astype(self.inner_act_space.dtype)
 
 
-class Randomization(BatchedWrapper):
+class Randomization(DomainRandomization):
     """Domain randomization of an Upkie-like model: parameters, control delay and pitch bias, per env.
 
     Args:
@@ -101,9 +102,11 @@ class Randomization(BatchedWrapper):
         level: in ``[0, 1]``, shrinks every range toward its nominal point (factor 1, delay 0);
             a curriculum raises it.
 
-    The parameters go to the env through ``reset(options={"param_sampler": ...})`` (the
-    environment contract); the env calls the sampler for each env that starts an episode. The
-    delay (a delay line on the actions) and the bias are this wrapper's own memory.
+    It is :class:`~course_lib.envs.wrappers.DomainRandomization` (the parameters go to the env
+    through ``reset(options={"param_sampler": ...})``, the environment contract; the env calls
+    :meth:`draw` for each env that starts an episode) with ranges, a sampler and a level in
+    place of its half-widths; the delay (a :class:`~course_lib.envs.wrappers.DelayLine`, as in
+    ``ActionDelay``) and the bias are this wrapper's own memory.
 
     Random stream 6 (:mod:`course_lib.envs.wrappers`: a second ``Randomization`` in a stack draws
     its own numbers).
@@ -123,22 +126,19 @@ class Randomization(BatchedWrapper):
                 raise ValueError("Randomization: the delay must be >= 0 steps")
         self.ranges = {k: (float(a), float(b)) for k, (a, b) in ranges.items()}
         self.sampler = sampler
-        self.rng, self._seed = np.random.default_rng(seed), seed
         self.level = float(level)
-        super().__init__(env)
+        super().__init__(env, {}, seed)
+
+    def parameter_names(self) -> list[str]:
+        return [k for k in self.ranges if k not in _ADDITIVE]
 
     def bind(self, n, obs_space, act_space):
-        names = [k for k in self.ranges if k not in _ADDITIVE]
-        self.nominal = nominal_values(self.env, names, "Randomization")
         max_delay = int(self.ranges.get(DELAY, (0, 0))[1])
         self.delays = np.zeros(n, dtype=np.int64)
         self.biases = np.zeros(n, dtype=np.float32)
-        self.line = np.zeros((max_delay + 1, n, *act_space.shape), dtype=act_space.dtype)
+        self.line = DelayLine(max_delay, n, act_space)
         self._starting = np.ones(n, dtype=bool)  # envs whose episode the next draw is for
         return super().bind(n, obs_space, act_space)
-
-    def reseed(self, seed):
-        self.rng = np.random.default_rng(self.seed_words(seed))
 
     def current_ranges(self) -> dict:
         """The ranges at the current level (each shrunk toward its nominal point)."""
@@ -150,7 +150,7 @@ class Randomization(BatchedWrapper):
 
     def draw(self, k: int) -> dict[str, np.ndarray]:
         """Parameter values ``{name: (k,)}`` for the ``k`` envs starting an episode (the env
-        calls it); their delays are kept here."""
+        calls it); their delays and biases are kept here."""
         if k != int(self._starting.sum()):
             raise RuntimeError(
                 f"Randomization: the env restarted {k} envs, the wrapper expected "
@@ -170,8 +170,8 @@ class Randomization(BatchedWrapper):
 
     def reset_options(self, options):
         self._starting = np.ones(self.n, dtype=bool)
-        self.line[:] = 0
-        return add_param_sampler(options, self.draw)
+        self.line.clear()
+        return super().reset_options(options)
 
     def _biased(self, obs):
         if PITCH_BIAS not in self.ranges:
@@ -189,11 +189,8 @@ class Randomization(BatchedWrapper):
     def act(self, action, fresh):
         if fresh.any():
             self._starting = fresh.copy()  # the env draws for these during this step
-            self.line[:, fresh] = 0
-        self.line = np.roll(self.line, -1, axis=0)
-        self.line[-1] = action
-        delays = np.minimum(self.delays, len(self.line) - 1)
-        return self.line[len(self.line) - 1 - delays, np.arange(self.n)].copy()
+            self.line.clear(fresh)
+        return self.line.push(action, np.minimum(self.delays, self.line.max_delay))
 
 
 class ResetOptions(VectorWrapper):
