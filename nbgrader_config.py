@@ -12,7 +12,7 @@ c.ClearSolutions.code_stub = {"python": "# YOUR CODE HERE\nraise NotImplementedE
 c.ClearSolutions.text_stub = "YOUR ANSWER HERE"
 # Per-cell time limit while autograding; nbgrader honours Execute.timeout (not ExecutePreprocessor's).
 # `course autograde --timeout S` overrides it.
-c.Execute.timeout = 600
+c.Execute.timeout = 900  # lab 5 trains a design up to twice in one cell
 c.Execute.interrupt_on_timeout = True
 # Notebooks are executed with the kernel they name; the course's notebooks all name "python3".
 c.ClearOutput.enabled = True

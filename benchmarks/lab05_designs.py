@@ -4,9 +4,9 @@ nominal run, and two narrower pitch-bias ranges.
     python -m benchmarks.lab05_designs 0 1 2     # training seeds; about 2 min a design and seed
     python -m benchmarks.lab05_designs 0 1 2 --only "bias 0 to 0.08"
 
-Lab 5's check trains a design at seed 0 only (:data:`~course_lib.grading.lab05_balancing_upkie.
-DESIGN_SEED`: training is deterministic for a seed on a machine, so every grading of a design
-agrees) with the lab's budget, and runs it as here: 10 PyBullet episodes from the public states
+Lab 5's check trains a design at seed 0, and at seed 1 if that run misses (:data:`~course_lib.
+grading.lab05_balancing_upkie.DESIGN_SEEDS`: training is deterministic for a seed on a machine,
+but another CPU path is another run), with the lab's budget, and runs it as here: 10 PyBullet episodes from the public states
 on the Upkie whose pitch reads +0.06 rad off, 10 from the hidden ones with -0.06 rad. This
 script measures the same two checks at other training seeds, for the reference design, for
 lecture 7's recipe written out (the mutant ``design_lecture_7_recipe``) and for lecture 6's

@@ -123,6 +123,6 @@ def uses_a_generator_it_is_given(student):
         )
 
 
-@grade_design.check(points=2, hidden=True, time_limit=300)
+@grade_design.check(points=2, hidden=True, time_limit=600)
 def keeps_the_other_crooked_upkie_up_from_other_states(student):
     check_design_transfers(student, *CHECK_ROBOTS[1])

@@ -10,17 +10,20 @@ Graded functions (their names in the lab notebook):
 - ``sample_randomization(ranges, n, seed) -> {name: (n,)}``: uniform draws, reproducible.
 - ``design() -> BalancerConfig``: the student's training run (reward, history, filter, action,
   noise, randomization, curriculum), without lecture 7's ``robust_config`` (:data:`RECIPE`).
-  The grader trains it (the library's pieces, seed :data:`DESIGN_SEED`, the lab's budget:
-  :data:`NOT_A_DESIGN`) and requires that at least ``SHARE`` of 10 seeded PyBullet episodes stay
+  The grader trains it (the library's pieces, seed 0 and, if that run misses a check, seed 1:
+  :data:`DESIGN_SEEDS`; the lab's budget: :data:`NOT_A_DESIGN`) and requires that at least
+  ``SHARE`` of 10 seeded PyBullet episodes stay
   up 10 s and end within 0.5 m of their start, on the lab's robot: a PyBullet Upkie whose IMU
   is mounted crooked, its pitch reading :data:`PITCH_BIAS` rad off one way (public check), then
   the other way, from 10 other states (hidden). Lecture 7's recipe keeps that robot up but
   leans on the wrong angle and rolls away: no copy of it passes. The student submits a
   configuration, never a policy: no policy trained by another route can reach the check.
-  Calibration: the check has no random input (fixed states, a fixed training seed,
-  deterministic training and simulation on a machine), so a design passes or fails every
-  grading alike; what the reference design and the recipe do at other training seeds is
-  measured in ``benchmarks/RESULTS.md`` ("Lab 5: the reference design").
+  Calibration: the check has no random input (fixed states, fixed training seeds,
+  deterministic training and simulation on a machine), so on one machine a design passes or
+  fails every grading alike. Across machines PPO's outcome moves (another SIMD path is another
+  training run): what the reference design and the recipe do at other training seeds and on two
+  CPU paths is measured in ``benchmarks/RESULTS.md`` ("Lab 5: the reference design", "Lab 5 on
+  two CPU paths"), which is why a check has two training seeds.
 """
 
 from __future__ import annotations
@@ -185,8 +188,14 @@ STATE_SEEDS = (100, 200)
 PITCH_BIAS = 0.06
 #: the robot of each check: (initial-state seed, pitch bias in rad)
 CHECK_ROBOTS = ((STATE_SEEDS[0], PITCH_BIAS), (STATE_SEEDS[1], -PITCH_BIAS))
-#: the training seed of every grading (training is deterministic for a seed on a machine)
-DESIGN_SEED = 0
+#: the training seeds of every grading, tried in order: a check passes if the run of the first
+#: seed passes it, or else the run of the second (trained only then). Training is deterministic
+#: for a seed on one machine, but PPO's outcome moves with the seed and with the CPU's SIMD path
+#: (another ``exp``, ``tanh`` and matmul in the last bits): the reference design misses the
+#: check at seed 0 on one path and passes on the other ("Lab 5 on two CPU paths" in RESULTS),
+#: so one run alone would grade a correct design by its machine.
+DESIGN_SEEDS = (0, 1)
+DESIGN_SEED = DESIGN_SEEDS[0]
 #: the lab's budget and how a run is judged, the same for every design: the grader sets these
 #: fields (then these PPO fields) to the lab's values, whatever ``design()`` says. Everything else
 #: (reward, history, filter, action, noise, randomization, curriculum, the other PPO settings,
@@ -196,12 +205,12 @@ NOT_A_DESIGN_PPO = ("total_timesteps", "num_envs", "hidden")
 #: lecture 7's recipe: the design is the student's own
 RECIPE = ("course_lib.robots.pipeline.robust_config",)
 
-_RUNS: dict = {}  # the last design trained in this process: {key: (balancer, result, transfers)}
+_RUNS: dict = {}  # the last design's runs in this process: {key: (balancer, result, transfers)}
 
 
-def design_config(student) -> BalancerConfig:
+def design_config(student, seed: int = DESIGN_SEED) -> BalancerConfig:
     """``student()``, checked to be a :class:`BalancerConfig`, with the lab's budget
-    (:data:`NOT_A_DESIGN`) and the grading's training seed."""
+    (:data:`NOT_A_DESIGN`) and the training seed ``seed``."""
     config = student()
     if not isinstance(config, BalancerConfig):
         raise CheckFailed(
@@ -211,45 +220,61 @@ def design_config(student) -> BalancerConfig:
     budget = robust_config()
     ppo = {**config.ppo, **{k: budget.ppo[k] for k in NOT_A_DESIGN_PPO}}
     fixed = {f: getattr(budget, f) for f in NOT_A_DESIGN}
-    return config.replace(seed=DESIGN_SEED, name="your design", ppo=ppo, **fixed)
+    return config.replace(seed=seed, name="your design", ppo=ppo, **fixed)
 
 
-def design_run(student):
-    """``(balancer, training result, {states seed: TransferResult})`` of ``student``'s design:
-    trained once per process (the checks and the plots after them share it), about a minute."""
-    config = design_config(student)
+def design_run(student, seed: int = DESIGN_SEED):
+    """``(balancer, training result, {(states seed, bias): TransferResult})`` of ``student``'s
+    design trained at ``seed``: trained once per process (the checks and the plots after them
+    share it), about a minute."""
+    config = design_config(student, seed)
     key = repr(config.to_dict())
+    design = repr(config.replace(seed=DESIGN_SEED).to_dict())
     if key not in _RUNS:
-        _RUNS.clear()
+        if any(k != design for k, _ in _RUNS.values()):  # another design: forget its runs
+            _RUNS.clear()
         result = train_balancer(config, show_progress=False)
-        _RUNS[key] = (TrainedBalancer(result.policy, config), result, {})
-    return _RUNS[key]
+        _RUNS[key] = (design, (TrainedBalancer(result.policy, config), result, {}))
+    return _RUNS[key][1]
 
 
 def last_design_run():
-    """The last :func:`design_run` of this process, or None if no design was trained (the
-    notebook plots it after the check, without training again)."""
-    return next(iter(_RUNS.values()), None)
+    """The last run of a check of this process (the one it passed with, else the last trained),
+    or None if no design was trained (the notebook plots it after the check, without training
+    again)."""
+    if _LAST and _LAST[0] in _RUNS:
+        return _RUNS[_LAST[0]][1]
+    return next(reversed([run for _, run in _RUNS.values()]), None)
+
+
+_LAST: list = []  # the key of the run that decided the last check
 
 
 def check_design_transfers(student, seed: int, pitch_bias: float):
     """At least ``SHARE`` of ``EPISODES`` PyBullet episodes from the states of ``seed`` up 10 s
-    and within 0.5 m of the start, on the Upkie whose pitch reads ``pitch_bias`` rad off."""
-    balancer, _, transfers = design_run(student)
-    passed, result, message = check_transfer(
-        balancer.policy, balancer.config, EPISODES, seed, share=SHARE, pitch_bias=pitch_bias
-    )
-    transfers[(seed, pitch_bias)] = result
-    if not passed:
-        raise CheckFailed(
-            f"your design, trained at seed {DESIGN_SEED}, on the Upkie whose pitch reads "
-            f"{pitch_bias:+.2f} rad off: {message}"
+    and within 0.5 m of the start, on the Upkie whose pitch reads ``pitch_bias`` rad off, for the
+    run of the first of :data:`DESIGN_SEEDS` that passes (the second is trained only if the
+    first misses)."""
+    missed = []
+    for training_seed in DESIGN_SEEDS:
+        balancer, _, transfers = design_run(student, training_seed)
+        passed, result, message = check_transfer(
+            balancer.policy, balancer.config, EPISODES, seed, share=SHARE, pitch_bias=pitch_bias
         )
+        transfers[(seed, pitch_bias)] = result
+        _LAST[:] = [repr(balancer.config.to_dict())]
+        if passed:
+            return
+        missed.append(f"trained at seed {training_seed}: {message}")
+    raise CheckFailed(
+        f"your design, on the Upkie whose pitch reads {pitch_bias:+.2f} rad off, missed with "
+        f"both training seeds {DESIGN_SEEDS}: " + "; ".join(missed)
+    )
 
 
 grade_design = Grader("design", outcome=True, lab=LAB, hidden_points=2, off_limits=RECIPE)
 
 
-@grade_design.check(points=4, time_limit=300)
+@grade_design.check(points=4, time_limit=600)
 def keeps_the_crooked_upkie_up_and_near_its_start(student):
     check_design_transfers(student, *CHECK_ROBOTS[0])
