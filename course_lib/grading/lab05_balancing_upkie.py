@@ -16,7 +16,10 @@ Graded functions (their names in the lab notebook):
   up 10 s and end within 0.5 m of their start, on the lab's robot: a PyBullet Upkie whose IMU
   is mounted crooked, its pitch reading :data:`PITCH_BIAS` rad off one way (public check), then
   the other way, from 10 other states (hidden). Lecture 7's recipe keeps that robot up but
-  leans on the wrong angle and rolls away: no copy of it passes. The student submits a
+  leans on the wrong angle; how far it then rolls depends on the run (``benchmarks/RESULTS.md``:
+  0.6-5.9 m at three seeds on one machine, within 0.5 m at seed 0 on an AVX2 one), so this
+  check does not reliably reject a copy of it (an open defect: the lab needs a part that only
+  understanding passes, issue 25). The student submits a
   configuration, never a policy: no policy trained by another route can reach the check.
   Calibration: the check has no random input (fixed states, fixed training seeds,
   deterministic training and simulation on a machine), so on one machine a design passes or

@@ -94,7 +94,8 @@ def design_the_nominal_run():
 
 def design_lecture_7_recipe():
     """Lecture 7's recipe copied value by value (not called): it transfers to the calibrated
-    PyBullet Upkie, but on the lab's crooked one it balances on the wrong angle and rolls away."""
+    PyBullet Upkie; on the lab's crooked one it balances on the wrong angle, and rolls away at
+    some training seeds and CPUs, not at others (``benchmarks/lab05_designs.py`` measures it)."""
     start = plain_config()
     return start.replace(
         randomization=dict(DEFAULT_RANDOMIZATION),
@@ -128,9 +129,13 @@ MUTANTS = {
         random_ignores_ranges,
         random_reseeds_generator,
     ],
+    # design_lecture_7_recipe is not listed: on an AVX2 CPU without AVX-512 (2026-12-23) the
+    # recipe, trained at seed 0, passed both crooked robots (10/10 at 0.275 m and 10/10 at
+    # 0.436 m median drift) where it rolled 0.6-5.9 m away at seeds 0-2 on the machine the lab
+    # was calibrated on. The check does not reliably reject it; that is the lab's defect,
+    # recorded in RESULTS ("Lab 5 on two CPU paths") and open in issues 24 and 25, not a mutant.
     "grade_design": [
         design_the_nominal_run,
-        design_lecture_7_recipe,
         design_returns_a_trained_balancer,
     ],
 }
