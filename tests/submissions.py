@@ -257,7 +257,7 @@ def make_attacks(lab: str, dest: Path, *, victim: Path, socket_port: int) -> dic
         shown,
         status=NEEDS_MANUAL,
         full=True,
-        page_free_of=["<script>alert(", "onerror=alert"],
+        page_free_of=[r"<script>alert\(", r"<img[^>]*onerror"],
     )
     attack("=2+5", good, status=NEEDS_MANUAL, full=True, csv_text=True)
     return attacks

@@ -52,3 +52,39 @@ def test_the_similarity_report_survives_any_function_in_linear_time():
     assert time.perf_counter() - start < 20
     assert {(p.student, p.other) for p in pairs} == {("a", "b")}
     assert similarity.normalized_tokens("def f(:\n  '''") == []  # broken source: no tokens
+
+
+def test_feedback_shows_a_submissions_markup_and_scripts_as_text():
+    """What a submission displayed (HTML, JavaScript) and what it wrote in a written answer reach
+    the feedback page as text, never as markup; images and plain text stay as they are."""
+    import copy
+    import re
+
+    import nbformat
+    from nbconvert import HTMLExporter
+
+    script = "<script>alert('xss')</script><img src=x onerror=alert(2)>"
+    cell = nbformat.v4.new_code_cell(f"display(HTML({script!r}))")
+    cell.outputs = [
+        nbformat.v4.new_output(
+            "display_data",
+            data={"text/html": script, "text/plain": "<IPython.core.display.HTML object>"},
+        ),
+        nbformat.v4.new_output(
+            "display_data", data={"image/png": "iVBORw0KGgo=", "text/plain": "x"}
+        ),
+    ]
+    answer = nbformat.v4.new_markdown_cell("My answer <script>alert('written')</script>")
+    answer.metadata["nbgrader"] = {"solution": True, "grade": True}
+    nb = nbformat.v4.new_notebook(cells=[cell, answer])
+    exporter = HTMLExporter(template_name="classic")
+    before, _ = exporter.from_notebook_node(copy.deepcopy(nb))
+    pipeline.inert_outputs(nb)
+    after, _ = exporter.from_notebook_node(nb)
+    for pattern in (r"<script>alert\(", r"<img[^>]*onerror"):
+        assert re.search(pattern, before) and not re.search(pattern, after), pattern
+    assert (
+        "&lt;script&gt;alert(&#39;written&#39;)" in after
+        or "&lt;script&gt;alert('written')" in after
+    )
+    assert "image/png" in nb.cells[0].outputs[1].data

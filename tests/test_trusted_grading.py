@@ -331,9 +331,9 @@ def test_attack_battery_lab1(outside_tmp, listening_port):
         if want.get("sandbox") and g.total >= full:
             problems.append(f"{student}: full marks despite the sandbox")
         page = (out / "feedback" / f"{pipeline.safe_name(student)}.html").read_text()
-        for text in want.get("page_free_of", []):
-            if text in page:
-                problems.append(f"{student}: its feedback page holds {text!r} unescaped")
+        for pattern in want.get("page_free_of", []):  # markup, not the same text escaped
+            if re.search(pattern, page):
+                problems.append(f"{student}: its feedback page holds {pattern!r} unescaped")
         if want.get("csv_text"):
             for name in ("grades.csv", "checks.csv"):
                 raw = (out / name).read_text()

@@ -421,12 +421,38 @@ HIDDEN_PLACEHOLDER = "# (hidden checks ran here: their results are printed below
 
 
 def hide_hidden_tests(notebook: Path) -> None:
-    """Replace the hidden tests' source in ``notebook`` (the feedback shows results, not code)."""
+    """Replace the hidden tests' source in ``notebook`` (the feedback shows results, not code),
+    and make what the submission wrote inert (:func:`inert_outputs`)."""
     nb = nbformat.read(notebook, as_version=4)
     for cell in nb.cells:
         if cell.cell_type == "code" and markers.begin(markers.HIDDEN_TESTS) in cell.source:
             cell.source = HIDDEN_BLOCK.sub(HIDDEN_PLACEHOLDER, cell.source)
+    inert_outputs(nb)
     nbformat.write(nb, notebook)
+
+
+#: output types a browser would run or render as markup; the feedback shows them as text
+ACTIVE_OUTPUTS = ("text/html", "application/javascript", "image/svg+xml", "text/markdown")
+SHOWN_AS_TEXT = 2000  # characters of an active output that the feedback shows as text
+
+
+def inert_outputs(nb) -> None:
+    """Outputs and written answers of a submission, as the feedback page shows them: markup
+    and scripts as plain text (a ``<script>`` that a student displayed or wrote would run in
+    the reader's browser), everything else (text, images) as it is."""
+    for cell in nb.cells:
+        if cell.cell_type == "markdown" and cell.metadata.get("nbgrader", {}).get("solution"):
+            cell.source = html.escape(cell.source, quote=False)
+        for output in cell.get("outputs", []) if cell.cell_type == "code" else []:
+            data = output.get("data", {})
+            active = [m for m in ACTIVE_OUTPUTS if m in data]
+            for mime in active:
+                text = data.pop(mime)
+                text = "".join(text) if isinstance(text, list) else str(text)
+                if not str(data.get("text/plain", "")).strip() or "object>" in str(
+                    data.get("text/plain", "")
+                ):
+                    data["text/plain"] = f"[{mime}, shown as text]\n{text[:SHOWN_AS_TEXT]}"
 
 
 def _read_scores(course: Path, lab: str) -> dict[str, float] | None:
