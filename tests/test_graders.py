@@ -44,6 +44,9 @@ def test_there_are_graded_labs():
     assert len(lab_modules()) >= 1 and CASES
 
 
+# The second CPU path runs this one (every check, public and hidden, on each reference, lab 5's
+# training included) rather than the sandboxed solution runs, which cost twice as much.
+@pytest.mark.cpu_paths
 @pytest.mark.parametrize(("module", "name"), CASES)
 def test_reference_earns_full_marks(module, name):
     grader = graders_of(module)[name]

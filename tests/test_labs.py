@@ -237,7 +237,6 @@ def grade_solution_and_release(lab: str, tmp: Path) -> tuple[dict, Path]:
 
 
 @pytest.mark.slow
-@pytest.mark.cpu_paths
 @pytest.mark.parametrize("lab", LABS)
 def test_solution_earns_full_marks_cleanly_and_release_zero(lab, tmp_path):
     """Gates c, e and a (for the solution) on one autograding run of the lab."""
