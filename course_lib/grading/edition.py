@@ -29,6 +29,7 @@ LEFT_OUT_TESTS = {
     "test_notebooks.py",
     "test_browser.py",
     "test_hub.py",  # a class on a JupyterHub: the instructor's
+    "test_grading_runs.py",  # course autograde's runs: the instructor's
     "test_site.py",
     "test_sandbox.py",
     "test_executor.py",
