@@ -45,14 +45,17 @@ def test_a_released_lab_validates_to_zero():
 
 
 def test_nbgrader_instructor_controls_are_off():
-    """`make` switched off nbgrader's lab extension and server extensions in this edition."""
+    """`make` switched off nbgrader's instructor plugins and server extensions in this edition
+    (the student's assignment list stays, for a class on a hub)."""
     import subprocess
     import sys
 
     jupyter = Path(sys.executable).with_name("jupyter")
     lab = subprocess.run([jupyter, "labextension", "list"], capture_output=True, text=True)
-    line = next(x for x in (lab.stdout + lab.stderr).splitlines() if "@jupyter/nbgrader" in x)
-    assert "disabled" in line, line
+    text = lab.stdout + lab.stderr
+    for plugin in ("formgrader", "create-assignment", "course-list", "validate-assignment"):
+        assert f"@jupyter/nbgrader:{plugin}" in text, (plugin, text)
+    assert "@jupyter/nbgrader:assignment-list" not in text, text
     server = subprocess.run(
         [jupyter, "server", "extension", "list"], capture_output=True, text=True
     )

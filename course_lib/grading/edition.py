@@ -30,6 +30,7 @@ LEFT_OUT_TESTS = {
     "test_browser.py",
     "test_hub.py",  # a class on a JupyterHub: the instructor's
     "test_grading_runs.py",  # course autograde's runs: the instructor's
+    "test_oc_ddp.py",  # the comparison with Crocoddyl is benchmarks/bench_ddp.py's
     "test_site.py",
     "test_sandbox.py",
     "test_executor.py",
