@@ -10,6 +10,9 @@ One test, in order (a class is one story: it cannot be split across pytest-xdist
 3. Each student clicks Fetch in the Assignments tab, edits the notebook (through their server's
    contents API) and clicks Submit, twice: alice first submits the untouched lab, then the right
    answers; bob first the right answers, then a wrong ``discounted_return``. The last counts.
+   Then bob, in his terminal, submits his wrong work as alice's (``--student=alice``), after
+   her last: the instructor's collect leaves it out (his uid made it), and alice's right work
+   is what is graded.
 4. The instructor collects (``nbgrader collect``), autogrades what was collected (``course
    autograde``, sandboxed) and returns the feedback (``course hub --return-feedback``), all in the
    terminal; ``grades.csv`` equals a direct ``course autograde`` run on copies of the same
@@ -17,7 +20,10 @@ One test, in order (a class is one story: it cannot be split across pytest-xdist
 5. Each student clicks Fetch Feedback and opens the page: their own id and score, not the other's.
 6. With bob's own token, the other users' servers (alice's, the instructor's) answer 403, paths out
    of bob's home are refused (403 or 404), the course tools are absent (404), and his Fetch
-   Feedback brings only his own page.
+   Feedback brings only his own page. In bob's own terminal (his jail), he is his own uid, his
+   ``course_lib`` is the student edition's, the repository (``solutions/``, ``graders/``,
+   ``.git``), the hub's state and the other users' homes do not exist, and the exchange's
+   ``inbound/`` and ``feedback/`` cannot be listed.
 7. SIGINT (Ctrl-C) stops the hub; no process that it started is left, and none runs in its folder.
 """
 
@@ -90,7 +96,7 @@ class Hub:
         self.lines: list[str] = []
         self.proc = subprocess.Popen(
             [str(BIN / "course"), "hub", "--roster", str(roster), "--dir", str(self.dir)]
-            + ["--port", str(self.port), "--password", PASSWORD],
+            + ["--port", str(self.port), "--password", PASSWORD, "--isolation", "jail"],
             env=env,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -315,6 +321,31 @@ def run_in_terminal(user: User, command: str, timeout: float) -> str:
     return seen
 
 
+def jail_check(student: User, hub: Hub) -> None:
+    """What a jailed student's own terminal can see (see the module docstring, step 6)."""
+    report = f"{hub.dir}/users/{student.name}/home/jail-check.txt"
+    exchange = f"{hub.dir}/exchange/{COURSE}"
+    hidden = [ROOT / "solutions", ROOT / "graders", ROOT / ".git", hub.dir / "state"]
+    hidden += [
+        hub.dir / "users" / other for other in ("alice", "bob", "teach") if other != student.name
+    ]
+    probes = [
+        "echo uid $(id -u)",
+        "python -c 'import course_lib; print(\"lib\", course_lib.__file__)'",
+        *(f"if test -e {p}; then echo seen {p}; else echo absent {p}; fi" for p in hidden),
+        f"ls {exchange}/inbound || echo unlisted inbound",
+        f"ls {exchange}/feedback || echo unlisted feedback",
+    ]
+    run_in_terminal(student, "{ " + "; ".join(probes) + "; } > " + report + " 2>&1", 60)
+    lines = (hub.dir / "users" / student.name / "home" / "jail-check.txt").read_text().splitlines()
+    uids = json.loads((hub.dir / "state" / "uids.json").read_text())
+    assert f"uid {uids[student.name]}" in lines and uids[student.name] > 0, lines
+    assert f"lib {hub.dir}/edition/course_lib/__init__.py" in lines, lines
+    assert all(f"absent {p}" in lines for p in hidden), lines
+    assert "unlisted inbound" in lines and "unlisted feedback" in lines, lines
+    assert sum("Permission denied" in line for line in lines) == 2, lines
+
+
 # --- the notebooks ----------------------------------------------------------------------------
 
 
@@ -381,7 +412,15 @@ def test_a_class_on_the_hub_from_release_to_feedback(hub, browser, tmp_path):
     lap("submitted")
     # Collect, autograde (sandboxed), return the feedback: the instructor's terminal.
     grades_dir = "~/course/grades-lab01"
-    run_in_terminal(teach, f"cd ~/course && nbgrader collect {LAB}", 120)
+    # Bob, in his own terminal, submits his wrong work under alice's name, after her last.
+    time.sleep(1.1)
+    run_in_terminal(bob, f"cd ~ && nbgrader submit {LAB} --student=alice", 120)
+    inbound = hub.dir / "exchange" / COURSE / "inbound"
+    uids = json.loads((hub.dir / "state" / "uids.json").read_text())
+    forged = [p for p in inbound.glob(f"alice+{LAB}+*") if p.stat().st_uid == uids["bob"]]
+    assert len(forged) == 1, sorted(p.name for p in inbound.iterdir())
+    collected = run_in_terminal(teach, f"cd ~/course && nbgrader collect {LAB}", 120)
+    assert f"left out {forged[0].name}: it claims to be alice's" in collected, collected[-2000:]
     for student, expected in (("alice", right), ("bob", wrong)):
         collected = nbformat.read(
             course / "submitted" / student / LAB / f"{LAB}.ipynb", as_version=4
@@ -477,6 +516,8 @@ def test_a_class_on_the_hub_from_release_to_feedback(hub, browser, tmp_path):
         bob_pages = list((hub.dir / "users" / "bob" / "home" / LAB / "feedback").rglob("*.html"))
         assert len(bob_pages) == 1 and f"{LAB}: bob" in bob_pages[0].read_text(), bob_pages
         assert all("alice" not in p.read_text() for p in bob_pages)
+
+        jail_check(bob, hub)
 
         lap("isolation checked")
         # The direct run agrees, row by row.

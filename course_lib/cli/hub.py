@@ -9,16 +9,22 @@ What it starts, and why each piece (``docs/hub.md`` says what to change for a re
   instructors, ``nbgrader-COURSE`` for the students, nbgrader's naming for a shared hub).
 - **A shared-password authenticator** (JupyterHub's ``SharedPasswordAuthenticator``): any roster
   id with the class password. Trial only: anyone who has the password can log in as anyone.
-- **JupyterHub's SimpleLocalProcessSpawner**: each user's server is a process of the hub's own
-  user, with a home of its own in the hub's folder. Chosen because it needs no system accounts:
-  the trial changes nothing on the machine outside its folder, and a test can start and remove
-  a class in seconds. The price: no isolation between users beyond what the hub's HTTP routes and
-  each server's file API enforce (a user's code in a kernel runs as the hub's user and can read
-  anything it can). nbgrader normally takes a student's id from the Unix account; here every
-  student's own nbgrader config pins it (``CourseDirectory.student_id``). For a real class use
-  system accounts (LocalProcessSpawner, SystemdSpawner) or containers (DockerSpawner,
-  KubeSpawner): nbgrader then reads the id from the account and the exchange's Unix permissions
-  apply.
+- **JupyterHub's SimpleLocalProcessSpawner**, each user's server a process with a home of its
+  own in the class's folder; no system account is created, and nothing on the machine outside
+  that folder changes. An instructor's server runs as the hub's user. **A student's server runs
+  jailed** (``--isolation jail``, the default when the hub runs as root; :mod:`course_lib.cli.hub_jail`):
+  in bubblewrap, as a uid of the student's own (kept in ``state/uids.json``), seeing the system,
+  the Python installation, the **student edition** of the course (built into ``DIR/edition/`` at
+  each start, first on its ``PYTHONPATH``), its own home and nbgrader's exchange, where nbgrader's
+  Unix permissions then hold between students. Not the repository (``solutions/``, ``graders/``,
+  ``.git``), not another user's home, not the instructor's course folder or the hub's state, not
+  another user's processes. ``--isolation none`` (the only choice when the hub is not root) runs
+  every server as the hub's user: the hub's HTTP routes and each server's file API still keep
+  users apart, but a student's kernel can read anything the hub's user can.
+  nbgrader normally takes a student's id from the Unix account; here every student's own
+  nbgrader config pins it (``CourseDirectory.student_id``), in a folder the student cannot write.
+  For a real class: system accounts (LocalProcessSpawner, SystemdSpawner) or containers
+  (DockerSpawner, KubeSpawner), see docs/hub.md.
 - **nbgrader's exchange** in ``DIR/exchange/``; each instructor gets an nbgrader course folder
   ``~/course`` (``release/`` is the course's ``labs/``, ``source/`` its ``solutions/``) and every
   nbgrader tool; students get only the Assignments tab (fetch, submit, fetch feedback): their
@@ -31,6 +37,7 @@ Layout of ``DIR`` (default ``course_output/hub``)::
     exchange/              nbgrader's exchange (outbound, inbound, feedback of the course)
     users/ID/home/         each user's home: what their JupyterLab shows
     users/ID/config/       each user's JUPYTER_CONFIG_DIR: server extensions, lab plugins, nbgrader
+    edition/               the student edition the students' servers run (rebuilt at each start)
 
 ``course hub --return-feedback GRADES --lab LAB`` is the instructor's last step: it puts the
 feedback pages of ``course autograde`` where nbgrader's ``release_feedback`` takes them, and
@@ -67,6 +74,10 @@ START_TIMEOUT = 120.0  # s for the hub to answer /hub/health
 NBGRADER_EXTENSIONS = ("formgrader", "validate_assignment", "assignment_list", "course_list")
 # The lab plugins of @jupyter/nbgrader a student does not see (assignment-list stays on).
 STUDENT_HIDDEN_PLUGINS = ("formgrader", "course-list", "create-assignment", "validate-assignment")
+ISOLATIONS = ("jail", "none")
+# Jailed students' uids: no account on the machine has them (checked); the jail's own passwd
+# names them. Far above the grading sandbox's uids (course_lib.grading.sandbox.UID_BASE).
+STUDENT_UID_BASE = 1_900_000_000
 
 
 @dataclass(frozen=True)
@@ -183,9 +194,15 @@ def _shell_settings(bin_dir: Path) -> dict:
     return {"shell_command": [shell, "-l", "-c", login]}
 
 
-def write_user_config(layout: Layout, member: Member, course: str, bin_dir: Path) -> None:
+def write_user_config(
+    layout: Layout, member: Member, course: str, bin_dir: Path, uids_file: Path | None = None
+) -> None:
     """The user's ``JUPYTER_CONFIG_DIR``: which nbgrader tools their server has, and nbgrader's
-    settings (exchange and course; a student's id); formgrader's course folder for an instructor."""
+    settings (exchange and course; a student's id); formgrader's course folder for an instructor.
+
+    ``uids_file`` (jailed students): an instructor's ``nbgrader collect`` then takes a student's
+    submissions only from files their own uid made (:mod:`course_lib.cli.hub_exchange`).
+    """
     config = layout.user_config(member.id)
     (config / "labconfig").mkdir(parents=True, exist_ok=True)
     instructor = member.role == "instructor"
@@ -217,10 +234,18 @@ def write_user_config(layout: Layout, member: Member, course: str, bin_dir: Path
         f"c.CourseDirectory.course_id = {course!r}",
     ]
     if not instructor:
-        # SimpleLocalProcessSpawner runs every server as the hub's user: nbgrader would take
-        # that account's name for every student. The hub's login name is pinned instead.
+        # No server runs as an account of the student's name (a jail's uid has none on the
+        # machine): nbgrader would take another name. The hub's login name is pinned instead.
         lines.append(f"c.CourseDirectory.student_id = {member.id!r}")
+    elif uids_file is not None:
+        lines.append(
+            'c.ExchangeFactory.collect = "course_lib.cli.hub_exchange.OwnerCheckedCollect"'
+        )
+        lines.append(f"c.OwnerCheckedCollect.uids_file = {str(uids_file)!r}")
     (config / "nbgrader_config.py").write_text("\n".join(lines) + "\n")
+    # jupyter_core's one-time migration of IPython-era files writes this marker on first use;
+    # a jailed student's config folder is read-only, so it is there from the start.
+    (config / "migrated").touch()
 
 
 def write_course_folder(layout: Layout, instructor: str, root: Path) -> Path:
@@ -240,12 +265,104 @@ def write_course_folder(layout: Layout, instructor: str, root: Path) -> Path:
     return course
 
 
+def jail_reason() -> str | None:
+    """None if students' servers can be jailed here (root, bwrap, setpriv), else why not."""
+    if os.geteuid() != 0:
+        return "the hub is not running as root (a jail runs each student as a uid of their own)"
+    for tool, hint in (("bwrap", "apt-get install bubblewrap"), ("setpriv", "util-linux")):
+        if shutil.which(tool) is None:
+            return f"{tool} not found ({hint})"
+    return None
+
+
+def student_uids(layout: Layout, students: list[str]) -> dict[str, int]:
+    """Each student's uid, kept in ``state/uids.json`` across restarts (their files stay theirs).
+
+    Raises :class:`CourseError` if an account of the machine already has one of them.
+    """
+    import pwd
+
+    path = layout.state / "uids.json"
+    uids: dict[str, int] = json.loads(path.read_text()) if path.is_file() else {}
+    for student in students:
+        if student not in uids:
+            uids[student] = max(uids.values(), default=STUDENT_UID_BASE - 1) + 1
+    for student in students:
+        try:
+            taken = pwd.getpwuid(uids[student]).pw_name
+        except KeyError:
+            continue
+        raise CourseError(f"uid {uids[student]} of {student} ({path}) is {taken}'s on this machine")
+    path.write_text(json.dumps(uids, indent=2) + "\n")
+    return {student: uids[student] for student in students}
+
+
+def _own(tree: Path, uid: int) -> None:
+    """``chown -R uid:uid tree`` (a jailed student's home: theirs alone, mode 0700)."""
+    os.chown(tree, uid, uid)
+    tree.chmod(0o700)
+    for folder, dirs, files in os.walk(tree):
+        for name in dirs + files:
+            os.lchown(os.path.join(folder, name), uid, uid)
+
+
+def write_jail(layout: Layout, member: Member, uid: int, edition: Path) -> list[str]:
+    """Write the jail of a student's server (:mod:`course_lib.cli.hub_jail`); return the command
+    that starts a server in it (the single-user server's own command follows)."""
+    jail = layout.state / "jail" / member.id
+    jail.mkdir(parents=True, exist_ok=True)
+    home = layout.home(member.id)
+    _own(home, uid)
+    (jail / "passwd").write_text(
+        f"root:x:0:0:root:/root:/bin/false\n{member.id}:x:{uid}:{uid}:{member.name}:{home}:"
+        "/bin/bash\n"
+    )
+    (jail / "group").write_text(f"root:x:0:\n{member.id}:x:{uid}:\n")
+    python_home = [
+        Path(sys.prefix),
+        Path(sys.base_prefix),
+        Path(sys.executable).resolve().parents[1],
+    ]
+    readonly = []
+    for path in [*python_home, edition, layout.user_config(member.id)]:
+        path = str(path.resolve())
+        if path not in readonly:
+            readonly.append(path)
+    config = {
+        "bwrap": shutil.which("bwrap"),
+        "setpriv": shutil.which("setpriv"),
+        "uid": uid,
+        "gid": uid,
+        "home": str(home),
+        "readonly": readonly,
+        "writable": [str(home), str(layout.exchange)],
+        "passwd": str(jail / "passwd"),
+        "group": str(jail / "group"),
+        "env": {"PYTHONPATH": str(edition)},
+    }
+    (jail / "jail.json").write_text(json.dumps(config, indent=2) + "\n")
+    return [sys.executable, "-m", "course_lib.cli.hub_jail", str(jail / "jail.json"), "--"]
+
+
+def write_edition(layout: Layout, root: Path) -> Path:
+    """The student edition the students' servers run, rebuilt into ``DIR/edition/``."""
+    from course_lib.grading.edition import build_student_edition
+
+    edition = layout.root / "edition"
+    if edition.exists():
+        shutil.rmtree(edition)
+    build_student_edition(edition, root, inside_ok=True)
+    for folder, _dirs, _files in os.walk(edition):
+        os.chmod(folder, 0o755)
+    return edition
+
+
 HUB_CONFIG = '''\
 """JupyterHub configuration of a class, generated by `course hub` from {roster}.
 
 Rewritten at each start of `course hub`: change the roster or the command's options, not this
-file. A trial on one machine: shared password, SimpleLocalProcessSpawner (see docs/hub.md for a
-real deployment).
+file. A trial on one machine: shared password, SimpleLocalProcessSpawner, students' servers
+{isolation_note} (see docs/hub.md for a real deployment).
 """
 
 from pathlib import Path
@@ -277,7 +394,8 @@ c.JupyterHub.load_groups = {{
     {student_group!r}: {{"users": {students!r}}},
 }}
 
-# Servers: processes of the hub's user, each with its own home and Jupyter config folder.
+# Servers: processes of the hub's user (students': jailed, see JAILS), each with its own home
+# and Jupyter config folder.
 c.JupyterHub.spawner_class = "simple"
 c.SimpleLocalProcessSpawner.home_dir_template = {home_template!r}
 c.Spawner.cmd = [{singleuser!r}]
@@ -287,13 +405,25 @@ c.Spawner.start_timeout = 120
 c.Spawner.http_timeout = 90
 c.Spawner.environment = {{"COURSE_PROGRESS": "0", "MPLBACKEND": "Agg"}}
 CONFIG_TEMPLATE = {config_template!r}
+HOME_TEMPLATE = {home_template!r}
+SINGLEUSER = {singleuser!r}
+# Students' servers start in a jail of their own (course_lib/cli/hub_jail.py); empty: none.
+JAILS = {jails!r}
 
 
 def per_user(spawner):
-    """Each server reads its own JUPYTER_CONFIG_DIR (its role's nbgrader tools and settings)."""
+    """Each server reads its own JUPYTER_CONFIG_DIR (its role's nbgrader tools and settings, not
+    writable by a jailed student): JupyterLab's own settings go to the user's home."""
+    name = spawner.user.name
+    lab = HOME_TEMPLATE.format(username=name) + "/.jupyter/lab"
     spawner.environment = dict(
-        spawner.environment, JUPYTER_CONFIG_DIR=CONFIG_TEMPLATE.format(username=spawner.user.name)
+        spawner.environment,
+        JUPYTER_CONFIG_DIR=CONFIG_TEMPLATE.format(username=name),
+        JUPYTERLAB_SETTINGS_DIR=lab + "/user-settings",
+        JUPYTERLAB_WORKSPACES_DIR=lab + "/workspaces",
     )
+    if name in JAILS:
+        spawner.cmd = JAILS[name] + [SINGLEUSER]
 
 
 c.Spawner.pre_spawn_hook = per_user
@@ -308,8 +438,13 @@ def write_hub_config(
     roster: Path,
     port: int,
     password: str | None,
+    isolation: str = "none",
 ) -> str:
-    """Write the class's folder and its ``jupyterhub_config.py``; return the hub's URL."""
+    """Write the class's folder and its ``jupyterhub_config.py``; return the hub's URL.
+
+    ``isolation``: ``"jail"`` (each student's server in a jail of its own, as a uid of its own;
+    the hub must be root) or ``"none"`` (every server a process of the hub's user).
+    """
     from course_lib.grading.pipeline import course_root
 
     root = course_root()
@@ -318,9 +453,16 @@ def write_hub_config(
     if not singleuser.is_file():
         raise CourseError(f"{singleuser} not found: install jupyterhub (make hub)")
     proxy = proxy_command()
+    if isolation not in ISOLATIONS:
+        raise CourseError(f"--isolation must be one of {', '.join(ISOLATIONS)}, got {isolation!r}")
+    if isolation == "jail" and (reason := jail_reason()) is not None:
+        raise CourseError(f"--isolation jail: {reason}")
     for folder in (layout.state, layout.exchange):
         folder.mkdir(parents=True, exist_ok=True)
-    layout.exchange.chmod(0o755)
+    layout.state.chmod(0o700)
+    # nbgrader wants the exchange's root writable by all (0777); the sticky bit keeps anybody
+    # from removing what another made there.
+    layout.exchange.chmod(0o1777)
     password_file = layout.state / "password"
     if password is not None:
         if len(password) < 8:
@@ -329,15 +471,26 @@ def write_hub_config(
     elif not password_file.is_file():
         password_file.write_text(secrets.token_urlsafe(12) + "\n")
     password_file.chmod(0o600)
-    for member in members:
-        layout.home(member.id).mkdir(parents=True, exist_ok=True)
-        write_user_config(layout, member, course, bin_dir)
-        if member.role == "instructor":
-            write_course_folder(layout, member.id, root)
     instructors = sorted(m.id for m in members if m.role == "instructor")
     students = sorted(m.id for m in members if m.role == "student")
+    uids = student_uids(layout, students) if isolation == "jail" else {}
+    uids_file = layout.state / "uids.json" if uids else None
+    for member in members:
+        layout.home(member.id).mkdir(parents=True, exist_ok=True)
+        write_user_config(layout, member, course, bin_dir, uids_file)
+        if member.role == "instructor":
+            write_course_folder(layout, member.id, root)
+            layout.home(member.id).parent.chmod(0o700)  # the course folder: grades, sources
+    jails: dict[str, list[str]] = {}
+    if uids:
+        edition = write_edition(layout, root)
+        for member in members:
+            if member.role == "student":
+                jails[member.id] = write_jail(layout, member, uids[member.id], edition)
     url = f"http://127.0.0.1:{port}/"
     text = HUB_CONFIG.format(
+        isolation_note="jailed" if jails else "as the hub's user (no jail)",
+        jails=jails,
         roster=roster,
         bind_url=url,
         hub_port=free_port(),
@@ -359,6 +512,7 @@ def write_hub_config(
         config_template=str(layout.root / "users" / "{username}" / "config"),
     )
     layout.config.write_text(text)
+    layout.config.chmod(0o600)
     return url
 
 
@@ -560,8 +714,8 @@ def add_parser(sub) -> None:
         description=(
             "Start JupyterHub on 127.0.0.1 for the users of ROSTER (CSV: id,name,role with role "
             "instructor or student), with nbgrader's exchange: instructors get the course tools "
-            "and an nbgrader course folder ~/course, students the Assignments tab. A trial: one "
-            "shared password, every server a process of this user (docs/hub.md says what to "
+            "and an nbgrader course folder ~/course, students the Assignments tab, each in a jail "
+            "of their own (--isolation). A trial: one shared password (docs/hub.md says what to "
             "change for a real class). Ctrl-C stops the hub and every process it started. "
             "With --return-feedback, release feedback instead (run by an instructor)."
         ),
@@ -590,6 +744,16 @@ def add_parser(sub) -> None:
         help=(
             "do not start a hub: release the feedback pages of `course autograde ... --out "
             "GRADES` to the exchange (with --lab; in the nbgrader course folder, --course)"
+        ),
+    )
+    hub.add_argument(
+        "--isolation",
+        choices=ISOLATIONS,
+        default=None,
+        help=(
+            "jail: each student's server in bubblewrap, as a uid of its own, seeing only the "
+            "student edition, its home and the exchange (needs root); none: every server a "
+            "process of this user (default: jail when run as root, else none)"
         ),
     )
     hub.add_argument("--lab", default=None, help="with --return-feedback: the lab")
@@ -625,6 +789,13 @@ def cmd_hub(args) -> int:
     if not 0 < args.port < 65536:
         raise CourseError(f"--port must be between 1 and 65535, got {args.port}")
     layout = Layout(args.dir.resolve())
+    isolation = args.isolation or ("jail" if os.geteuid() == 0 else "none")
+    if isolation == "none":
+        print(
+            "course hub: --isolation none: every server runs as this user; a student's kernel "
+            "can read whatever this user can (a trial only)",
+            flush=True,
+        )
     url = write_hub_config(
         layout,
         members,
@@ -632,5 +803,6 @@ def cmd_hub(args) -> int:
         roster=args.roster.resolve(),
         port=args.port,
         password=args.password,
+        isolation=isolation,
     )
     return serve(layout, url, members)

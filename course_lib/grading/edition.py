@@ -29,6 +29,7 @@ LEFT_OUT_TESTS = {
     "test_notebooks.py",
     "test_browser.py",
     "test_hub.py",  # a class on a JupyterHub: the instructor's
+    "test_hub_setup.py",  # the hub's jails: the instructor's
     "test_grading_runs.py",  # course autograde's runs: the instructor's
     "test_oc_ddp.py",  # the comparison with Crocoddyl is benchmarks/bench_ddp.py's
     "test_site.py",
@@ -43,14 +44,21 @@ EDITION_RESULTS = ("robots.json", "smoothing.json")
 EDITION_FILES = ("pyproject.toml", "constraints.txt", "Makefile", ".gitignore", "LICENSE")
 
 
-def build_student_edition(dest: Path, root: Path) -> Path:
-    """Write the student edition of the course at ``root`` into ``dest`` (new or empty)."""
+def build_student_edition(dest: Path, root: Path, *, inside_ok: bool = False) -> Path:
+    """Write the student edition of the course at ``root`` into ``dest`` (new or empty).
+
+    ``inside_ok``: ``dest`` may lie in the repository's git-ignored ``course_output/`` (``course
+    hub`` builds the edition its students run there); an edition to publish must lie outside.
+    """
     from course_lib.grading.pipeline import PipelineError
 
     dest = Path(dest)
     if dest.exists() and any(dest.iterdir()):
         raise PipelineError(f"{dest} is not empty: give a new folder for the student edition")
-    if dest.resolve().is_relative_to(root.resolve()):
+    inside = dest.resolve().is_relative_to(root.resolve())
+    if inside and not (
+        inside_ok and dest.resolve().is_relative_to(root.resolve() / "course_output")
+    ):
         raise PipelineError(f"{dest} is inside the course repository: choose a folder outside it")
     dest.mkdir(parents=True, exist_ok=True)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".ipynb_checkpoints")
