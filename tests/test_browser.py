@@ -23,7 +23,6 @@ import functools
 import http.server
 import re
 import secrets
-import shutil
 import socket
 import subprocess
 import sys
@@ -41,16 +40,6 @@ from course_lib.site.mathjax import offline_mathjax
 ROOT = Path(__file__).resolve().parents[1]
 SHOTS = ROOT / "course_output" / "screenshots"
 CACHE = ROOT / "course_output" / "executed"
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 LAB = "lab01_returns"
 
 pytestmark = pytest.mark.slow
@@ -60,21 +49,6 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-@pytest.fixture(scope="session")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    executable = shutil.which("chromium")
-    if executable is None:
-        raise RuntimeError("chromium is not on PATH: `make browser` installs Debian's chromium")
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(
-            executable_path=executable, headless=True, args=CHROMIUM_FLAGS
-        )
-        yield browser
-        browser.close()
 
 
 @pytest.fixture

@@ -58,7 +58,6 @@ PASSWORD = "trial-password-28"
 ROSTER = (
     "id,name,role\nteach,Ada Teacher,instructor\nalice,Alice Right,student\nbob,Bob Wrong,student\n"
 )
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run"]
 WRONG_RETURN = (
     "def discounted_return(rewards, gamma):\n"
     '    """No discount at all: wrong for any gamma < 1."""\n'
@@ -147,21 +146,6 @@ def hub(tmp_path):
         yield hub
     finally:
         hub.kill()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    executable = shutil.which("chromium")
-    if executable is None:
-        raise RuntimeError("chromium is not on PATH: `make browser` installs Debian's chromium")
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(
-            executable_path=executable, headless=True, args=CHROMIUM_FLAGS
-        )
-        yield browser
-        browser.close()
 
 
 # --- a user in the browser ------------------------------------------------------------------

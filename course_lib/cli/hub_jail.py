@@ -29,6 +29,8 @@ import json
 import os
 import sys
 
+from course_lib.grading.sandbox_launcher import open_parents, system_binds
+
 SYSTEM = ("/usr", "/lib", "/lib64", "/lib32", "/bin", "/sbin", "/etc")
 
 
@@ -40,24 +42,13 @@ def jail_argv(config: dict, command: list[str]) -> list[str]:
     # capability is left (and no_new_privs, which bwrap sets, keeps set-uid programs from any).
     argv += ["--cap-drop", "ALL", "--cap-add", "CAP_SETUID", "--cap-add", "CAP_SETGID"]
     argv += ["--tmpfs", "/tmp"]  # first: a bind below /tmp (a class folder there) lands on it
-    for path in SYSTEM:
-        if os.path.islink(path):
-            argv += ["--symlink", os.readlink(path), path]
-        elif os.path.isdir(path):
-            argv += ["--ro-bind", path, path]
-    argv += [
-        "--ro-bind",
-        config["passwd"],
-        "/etc/passwd",
-        "--ro-bind",
-        config["group"],
-        "/etc/group",
-    ]
-    for path in config["readonly"]:
-        argv += ["--ro-bind", path, path]
-    for path in config["writable"]:
-        argv += ["--bind", path, path]
-    argv += _open_parents(config["readonly"] + config["writable"])
+    argv += system_binds(SYSTEM)
+    names = {"/etc/passwd": config["passwd"], "/etc/group": config["group"]}  # the student's
+    binds = [("--ro-bind", src, dest) for dest, src in names.items()]
+    binds += [("--ro-bind", path, path) for path in config["readonly"]]
+    binds += [("--bind", path, path) for path in config["writable"]]
+    argv += [word for bind in binds for word in bind]
+    argv += open_parents(config["readonly"] + config["writable"])
     argv += ["--proc", "/proc", "--dev", "/dev", "--tmpfs", "/dev/shm"]
     for name, value in config["env"].items():
         argv += ["--setenv", name, value]
@@ -67,20 +58,6 @@ def jail_argv(config: dict, command: list[str]) -> list[str]:
     argv += ["--clear-groups", "--", "/bin/sh", "-c", 'cd "$0" && exec "$@"', config["home"]]
     argv += command
     return argv
-
-
-def _open_parents(bound: list[str]) -> list[str]:
-    """``--chmod 0755`` for the folders bwrap creates above each bind (it makes them 0700, which
-    the student's uid could not cross)."""
-    parents = set()
-    for path in bound:
-        parent = os.path.dirname(path)
-        while parent not in ("/", "") and not any(
-            parent == b or parent.startswith(b.rstrip("/") + "/") for b in bound
-        ):
-            parents.add(parent)
-            parent = os.path.dirname(parent)
-    return [a for parent in sorted(parents) for a in ("--chmod", "0755", parent)]
 
 
 def main(argv: list[str]) -> None:

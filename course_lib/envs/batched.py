@@ -180,6 +180,39 @@ def check_params(params, where: str, positive=(), nonnegative=()) -> None:
             raise ValueError(f"{where}: parameter {f.name} must be >= 0, got {value}")
 
 
+def single_episode_params(nominal, options: dict, where: str, refuse=None):
+    """The parameters of one episode of a single (not batched) env: ``nominal`` (a frozen
+    dataclass), then one draw of ``options["param_sampler"]``, then ``options["params"]``.
+
+    Every name must be a field of ``nominal`` and every value one number; ``refuse(name)`` may
+    return a reason that ``name`` cannot be set on this env. Raises one ``ValueError`` starting
+    with ``where``; the dataclass validates the values it is given.
+    """
+    values = {}
+    sampler = options.get("param_sampler")
+    if sampler is not None:
+        values.update({k: np.asarray(v).reshape(-1)[0] for k, v in sampler(1).items()})
+    values.update(options.get("params") or {})
+    settable = [f.name for f in dataclasses.fields(nominal)]
+    for name, value in values.items():
+        reason = refuse(name) if refuse is not None else None
+        if reason:
+            raise ValueError(f"{where}: parameter {name!r} {reason}; settable: {settable}")
+        if name not in settable:
+            raise ValueError(
+                f"{where}: {type(nominal).__name__} has no parameter {name!r}; settable: {settable}"
+            )
+        if np.size(value) != 1:
+            raise ValueError(f"{where}: parameter {name!r} must be one number, got {value!r}")
+        values[name] = float(np.asarray(value).reshape(-1)[0])
+    if not values:
+        return nominal
+    try:
+        return dataclasses.replace(nominal, **values)  # validated by the dataclass
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
+
+
 _OPTIONS = ("state", "params", "param_sampler", "state_sampler")
 
 

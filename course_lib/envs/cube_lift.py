@@ -16,7 +16,6 @@ in the same layout (cube position, carriage height, finger distances, read from 
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -24,7 +23,13 @@ import numpy as np
 from gymnasium import spaces
 
 from course_lib.envs._quiet import import_pybullet
-from course_lib.envs.batched import BatchedModel, _check_options, _sample, check_params
+from course_lib.envs.batched import (
+    BatchedModel,
+    _check_options,
+    _sample,
+    check_params,
+    single_episode_params,
+)
 
 CUBE_HALF = 0.025  # m
 CUBE_MASS = 0.1  # kg
@@ -194,25 +199,7 @@ class CubeLiftEnv(gym.Env):
         return states
 
     def _episode_params(self, options: dict) -> CubeLiftParams:
-        where = type(self).__name__
-        values = {}
-        sampler = options.get("param_sampler")
-        if sampler is not None:
-            values.update({k: np.asarray(v).reshape(-1)[0] for k, v in sampler(1).items()})
-        values.update(options.get("params") or {})
-        for name, value in values.items():
-            if not hasattr(self.nominal_params, name):
-                raise ValueError(
-                    f"{where}: CubeLiftParams has no parameter {name!r}; settable: "
-                    f"{[f.name for f in dataclasses.fields(CubeLiftParams)]}"
-                )
-            if np.size(value) != 1:
-                raise ValueError(f"{where}: parameter {name!r} must be one number, got {value!r}")
-            values[name] = float(np.asarray(value).reshape(-1)[0])
-        try:
-            return dataclasses.replace(self.nominal_params, **values)  # validated
-        except ValueError as error:
-            raise ValueError(f"{where}: {error}") from None
+        return single_episode_params(self.nominal_params, options, type(self).__name__)
 
     def _make_cube(self, position, params: CubeLiftParams | None = None) -> int:
         pb, c = self._pb, self.client

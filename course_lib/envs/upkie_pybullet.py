@@ -50,7 +50,13 @@ import numpy as np
 from gymnasium import spaces
 
 from course_lib.envs._quiet import import_pybullet, import_upkie_envs
-from course_lib.envs.batched import BatchedModel, _check_options, _sample, check_params
+from course_lib.envs.batched import (
+    BatchedModel,
+    _check_options,
+    _sample,
+    check_params,
+    single_episode_params,
+)
 from course_lib.envs.upkie_like import FREQUENCY, MAX_GROUND_VELOCITY, tip_reward
 
 
@@ -302,34 +308,28 @@ class UpkiePyBulletEnv(gym.Env):
         """The parameters of the episode a reset starts: nominal, then the sampler's, then
         ``options["params"]`` (checked)."""
         where = type(self).__name__
-        values = {}
-        sampler = options.get("param_sampler")
-        if sampler is not None:
-            values.update({k: np.asarray(v).reshape(-1)[0] for k, v in sampler(1).items()})
-        values.update(options.get("params") or {})
-        for name, value in values.items():
-            if name in _NOT_IN_PYBULLET:
-                raise ValueError(
-                    f"{where}: parameter {name!r} cannot be set on the PyBullet robot (its "
-                    "geometry and actuators come from the URDF and upkie's backend); settable: "
-                    f"{[f.name for f in dataclasses.fields(UpkiePyBulletParams)]}"
-                )
-            if not hasattr(self.nominal_params, name):
-                raise ValueError(f"{where}: UpkiePyBulletParams has no parameter {name!r}")
-            if np.size(value) != 1:
-                raise ValueError(f"{where}: parameter {name!r} must be one number, got {value!r}")
-            values[name] = float(np.asarray(value).reshape(-1)[0])
-        if not values:
-            return self.nominal_params
-        if self.inertia_variation > 0.0 and {"body_mass", "wheel_mass"} & set(values):
+        params = single_episode_params(
+            self.nominal_params,
+            options,
+            where,
+            refuse=lambda name: (
+                "cannot be set on the PyBullet robot (its geometry and actuators come from the "
+                "URDF and upkie's backend)"
+                if name in _NOT_IN_PYBULLET
+                else None
+            ),
+        )
+        asked = set(options.get("params") or {}) | {
+            f.name
+            for f in dataclasses.fields(params)
+            if getattr(params, f.name) != getattr(self.nominal_params, f.name)
+        }
+        if self.inertia_variation > 0.0 and {"body_mass", "wheel_mass"} & asked:
             raise ValueError(
                 f"{where}: options['params'] cannot set body_mass or wheel_mass when "
                 "inertia_variation > 0 (upkie's randomization resets every link mass)"
             )
-        try:
-            return dataclasses.replace(self.nominal_params, **values)  # validated
-        except ValueError as error:
-            raise ValueError(f"{where}: {error}") from None
+        return params
 
     def _apply(self, params: UpkiePyBulletParams) -> None:
         """Put ``params`` into PyBullet (only what differs from what it holds)."""

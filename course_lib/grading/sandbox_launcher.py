@@ -64,11 +64,7 @@ def _bwrap_argv(config: dict, submission: str) -> list[str]:
         argv += [a for cap in ("SETUID", "SETGID", "CHOWN") for a in ("--cap-add", f"CAP_{cap}")]
     # /tmp first: a read-only bind below /tmp (a repository in /tmp) then lands on this tmpfs.
     argv += ["--size", str(limits["tmp_bytes"]), "--tmpfs", "/tmp"]
-    for path in ("/usr", "/lib", "/lib64", "/lib32", "/bin", "/sbin"):
-        if os.path.islink(path):
-            argv += ["--symlink", os.readlink(path), path]
-        elif os.path.isdir(path):
-            argv += ["--ro-bind", path, path]
+    argv += system_binds(("/usr", "/lib", "/lib64", "/lib32", "/bin", "/sbin"))
     for path in config["etc"]:
         argv += ["--ro-bind-try", path, path]
     argv += [
@@ -81,7 +77,7 @@ def _bwrap_argv(config: dict, submission: str) -> list[str]:
     ]
     for path in config["readonly"]:
         argv += ["--ro-bind", path, path]
-    argv += _open_parents(config["readonly"] + config["etc"] + ["/usr", "/etc/passwd"])
+    argv += open_parents(config["readonly"] + config["etc"] + ["/usr", "/etc/passwd"])
     argv += ["--proc", "/proc", "--dev", "/dev"]
     argv += ["--size", str(limits["shm_bytes"]), "--tmpfs", "/dev/shm"]
     argv += ["--size", str(limits["bytes_written"]), "--tmpfs", SANDBOX]
@@ -98,7 +94,19 @@ def _bwrap_argv(config: dict, submission: str) -> list[str]:
     return argv
 
 
-def _open_parents(bound: list[str]) -> list[str]:
+def system_binds(paths) -> list[str]:
+    """bwrap arguments that show each system folder of ``paths`` read-only (a symbolic link, as
+    ``/lib`` on a merged-/usr system, as the same link); absent ones are left out."""
+    argv = []
+    for path in paths:
+        if os.path.islink(path):
+            argv += ["--symlink", os.readlink(path), path]
+        elif os.path.isdir(path):
+            argv += ["--ro-bind", path, path]
+    return argv
+
+
+def open_parents(bound: list[str]) -> list[str]:
     """``--chmod 0755`` for the folders bwrap creates above each bind (it makes them 0700)."""
     parents = set()
     for path in bound:
