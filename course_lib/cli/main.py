@@ -25,6 +25,7 @@ BENCH_MODULES = {
     "labs": "benchmarks.bench_labs",  # what autograding one submission of each lab costs
     "robots": "course_lib.robots.bench",
     "ddp": "benchmarks.bench_ddp",  # box-DDP against Crocoddyl's box-FDDP (instructor edition)
+    "mpc": "benchmarks.bench_mpc",  # receding-horizon MPC: mismatch, real-time (instructor edition)
 }
 BENCH_TOPICS = tuple(BENCH_MODULES)
 

@@ -10,5 +10,7 @@
 - :mod:`.lqr`: linearization about upright (Pinocchio derivatives, finite differences), the
   discrete Riccati equation, and LQR balancers of the cart-pole and the Upkie-like model;
 - :mod:`.ddp`: box-constrained DDP (control limits, Tassa et al. 2014) on the swing-up and the
-  Upkie-like model.
+  Upkie-like model;
+- :mod:`.mpc`: receding-horizon MPC, the box DDP re-solved at every control step from the shifted
+  plan (the dry-friction cart-pole under a friction mismatch, the Upkie-like balancer).
 """
