@@ -599,16 +599,7 @@ def grade_one(job: GradingJob) -> StudentGrade:
             job.keep.mkdir(parents=True, exist_ok=True)
             shutil.copy(autograded, job.keep / autograded.name)
         hide_hidden_tests(autograded)
-        feedback_code = _run_nbgrader(
-            ["generate_feedback", lab, f"--student={INTERNAL_STUDENT}", "--force"],
-            course,
-            300,
-            log,
-            {"PYTHONPATH": str(job.root)},
-        )
-        page = course / "feedback" / INTERNAL_STUDENT / lab / f"{lab}.html"
-        if feedback_code == 0 and page.is_file():
-            grade.feedback_html = page.read_text(errors="replace")
+        grade.feedback_html = generate_feedback(course, lab, log)
         return grade
     except Exception as error:  # a bug of ours must not cost other students their grades
         grade.status = "error"
@@ -619,6 +610,44 @@ def grade_one(job: GradingJob) -> StudentGrade:
             grade.cpu_seconds = box.kernel_cpu_seconds()
             box.close()
         grade.seconds = time.perf_counter() - start
+
+
+def generate_feedback(course: Path, lab: str, log: Path) -> str | None:
+    """nbgrader's feedback page of the private course folder's autograded notebook, rendered in
+    this process (nbgrader's own converter and template, the course's ``nbgrader_config.py``):
+    the page, or None with the error in ``log``.
+
+    In-process rather than ``nbgrader generate_feedback``: the command's start-up alone cost 3 s
+    of CPU per submission. The notebook is already inert (:func:`inert_outputs`) and its hidden
+    tests hidden; nothing of it runs.
+    """
+    import logging
+
+    from nbgrader.converters import GenerateFeedback
+    from nbgrader.coursedir import CourseDirectory
+    from traitlets.config import PyFileConfigLoader
+
+    config = PyFileConfigLoader("nbgrader_config.py", path=str(course)).load_config()
+    config.CourseDirectory.root = str(course)
+    config.HTMLExporter.template_name = "feedback"
+    coursedir = CourseDirectory(config=config)
+    coursedir.assignment_id, coursedir.student_id = lab, INTERNAL_STUDENT
+    app = GenerateFeedback(coursedir=coursedir, config=config)
+    app.force = True
+    handler = logging.FileHandler(log)
+    app.log.addHandler(handler)
+    app.log.propagate = False
+    try:
+        app.start()
+    except Exception as error:  # nbgrader's NbGraderException, or a template error
+        with open(log, "a") as out:
+            out.write(f"[course] feedback not generated: {type(error).__name__}: {error}\n")
+        return None
+    finally:
+        app.log.removeHandler(handler)
+        handler.close()
+    page = course / "feedback" / INTERNAL_STUDENT / lab / f"{lab}.html"
+    return page.read_text(errors="replace") if page.is_file() else None
 
 
 GRADING_SEED_ENV = "COURSE_GRADING_SEED"

@@ -14,15 +14,41 @@ Small and readable, one idea per module:
 - :mod:`~course_lib.rl.presets` tuned configurations; :mod:`~course_lib.rl.bench` the benchmark
 """
 
-from course_lib.rl.advantages import gae, normalize_advantages, returns_to_go
-from course_lib.rl.checkpoint import load_policy, save_policy
-from course_lib.rl.config import TrainConfig
-from course_lib.rl.evaluation import evaluate
-from course_lib.rl.losses import clipped_surrogate_loss, reinforce_loss, value_loss
-from course_lib.rl.monitoring import NonFiniteLossError, TrainingLog
-from course_lib.rl.policies import ActorCritic
-from course_lib.rl.trainer import TrainResult, train
-from course_lib.rl.vector import make_vec_env
+import importlib
+
+# The public names and their modules, imported on first use (PEP 562): ``import
+# course_lib.rl.advantages`` (numpy only, as lab 1's checks do) does not import torch.
+_EXPORTS = {
+    "gae": "advantages",
+    "normalize_advantages": "advantages",
+    "returns_to_go": "advantages",
+    "load_policy": "checkpoint",
+    "save_policy": "checkpoint",
+    "TrainConfig": "config",
+    "evaluate": "evaluation",
+    "clipped_surrogate_loss": "losses",
+    "reinforce_loss": "losses",
+    "value_loss": "losses",
+    "NonFiniteLossError": "monitoring",
+    "TrainingLog": "monitoring",
+    "ActorCritic": "policies",
+    "TrainResult": "trainer",
+    "train": "trainer",
+    "make_vec_env": "vector",
+}
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'course_lib.rl' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"course_lib.rl.{_EXPORTS[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "ActorCritic",
