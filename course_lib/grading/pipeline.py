@@ -786,11 +786,7 @@ def _autograde_locked(lab, subs, out, jobs, timeout, root, on_done, sandbox, see
     done = journal.done()
     work = Path(tempfile.mkdtemp(prefix=".work-", dir=out))  # on the output's (shared) disk
     try:
-        template = _new_course_dir(lab, root, work)
-        log = template / "release.log"
-        if _run_nbgrader(["generate_assignment", lab, "--force"], template, 600, log) != 0:
-            raise PipelineError(f"nbgrader generate_assignment failed for {lab}:\n{_tail(log)}")
-        log.unlink()
+        template = grading_template(lab, root, work)
         spec = lab_spec(template / "release" / lab / f"{lab}.ipynb", lab)
         todo = [s for s in subs if s.student not in done]
         grading_jobs = [
@@ -837,6 +833,53 @@ def _autograde_locked(lab, subs, out, jobs, timeout, root, on_done, sandbox, see
 
     similarity_report(lab, subs, root, out / "similarity.csv")
     return grades
+
+
+TEMPLATES = Path("course_output") / "templates"  # under the repository: git-ignored
+
+
+def grading_template(lab: str, root: Path, work: Path) -> Path:
+    """A copy in ``work`` of the lab's nbgrader course folder after ``generate_assignment``
+    (``source/``, ``release/``, the gradebook with the lab's cells): what each submission's
+    private course folder starts from.
+
+    ``generate_assignment`` costs 5 s of CPU, the same for every run on the same solution: its
+    result is kept in ``course_output/templates/LAB-DIGEST/``, the digest covering the solution's
+    folder, ``nbgrader_config.py`` and nbgrader's version. Where that folder cannot be written
+    (a read-only checkout), each run builds its own.
+    """
+    import hashlib
+
+    import nbgrader
+
+    digest = hashlib.sha256(nbgrader.__version__.encode())
+    digest.update((root / "nbgrader_config.py").read_bytes())
+    source = root / "solutions" / lab
+    for path in sorted(p for p in source.rglob("*") if p.is_file()):
+        digest.update(str(path.relative_to(source)).encode() + b"\0" + path.read_bytes())
+    cached = root / TEMPLATES / f"{lab}-{digest.hexdigest()[:16]}"
+    if not cached.is_dir():
+        built = _new_course_dir(lab, root, work)
+        log = built / "release.log"
+        if _run_nbgrader(["generate_assignment", lab, "--force"], built, 600, log) != 0:
+            raise PipelineError(f"nbgrader generate_assignment failed for {lab}:\n{_tail(log)}")
+        log.unlink()
+        staging = None
+        try:
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            staging = Path(tempfile.mkdtemp(prefix=f".{lab}-", dir=cached.parent))
+            shutil.copytree(built, staging, dirs_exist_ok=True)
+            os.rename(staging, cached)  # atomic: a concurrent run's copy, if first, is kept
+        except OSError:
+            if staging is not None:
+                shutil.rmtree(staging, ignore_errors=True)
+            if not cached.is_dir():
+                return built
+    return Path(
+        shutil.copytree(
+            cached, Path(tempfile.mkdtemp(prefix=f"{lab}-", dir=work)), dirs_exist_ok=True
+        )
+    )
 
 
 def lab_fingerprint(lab: str, root: Path) -> str:
