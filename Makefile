@@ -91,7 +91,7 @@ lint: $(STAMP)
 
 # Two workers: notebooks and autograding runs spread over both cores.
 test: lint browser $(if $(wildcard solutions),hub)
-	$(BIN)/python -m pytest -n 2 --durations=25
+	$(BIN)/python -m pytest -n 2 --durations=25 -m "not second_path_only"
 
 # The second CPU path (issue 24): the lectures' claims and the labs' gates again, with numpy and
 # torch on their baseline SIMD kernels (no AVX2/FMA: another `exp`, `tanh` and matmul in the last

@@ -37,7 +37,15 @@ def mutants_of(module_name: str) -> dict:
     return module.MUTANTS
 
 
+# Lab 5's design is judged by training it (once or twice, 3-6 minutes here): on make test's CPU
+# path the solution gate (tests/test_labs.py) runs the same checks on the same design in the
+# sandbox, so its reference runs on the second path only (make test-second-cpu).
+TRAINED = {("lab05_balancing_upkie", "grade_design")}
 CASES = [(m, name) for m in lab_modules() for name in graders_of(m)]
+REFERENCE_CASES = [
+    pytest.param(m, name, marks=[pytest.mark.second_path_only] if (m, name) in TRAINED else [])
+    for m, name in CASES
+]
 
 
 def test_there_are_graded_labs():
@@ -47,7 +55,7 @@ def test_there_are_graded_labs():
 # The second CPU path runs this one (every check, public and hidden, on each reference, lab 5's
 # training included) rather than the sandboxed solution runs, which cost twice as much.
 @pytest.mark.cpu_paths
-@pytest.mark.parametrize(("module", "name"), CASES)
+@pytest.mark.parametrize(("module", "name"), REFERENCE_CASES)
 def test_reference_earns_full_marks(module, name):
     grader = graders_of(module)[name]
     assert grader.reference is not None, f"{module}.{name} has no reference implementation"
