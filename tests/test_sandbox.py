@@ -511,6 +511,18 @@ def test_status_names_the_first_thing_the_sandbox_refused():
     assert sandbox.sandbox_status([crowded], [], LIMITS) == "sandbox: process limit"
     busy = {"event": "kernel.exit", "code": 0, "cpu_seconds": 1.0, "tasks_peak": 12}
     assert sandbox.sandbox_status([busy], [], LIMITS) is None  # a kernel's usual threads
+    # A bomb's copies of the kernel look for pyzmq's source while formatting their tracebacks
+    # (seen in CI with the checkout outside /tmp): the bomb, not that read, names the status...
+    copy_read = {"event": "read outside", "path": "/check/work/main/_zmq.py", "forked": True}
+    assert sandbox.sandbox_status([copy_read, crowded], [], LIMITS) == "sandbox: process limit"
+    # ...unless no limit was hit (a student's forked reader), or the kernel itself read.
+    assert sandbox.sandbox_status([copy_read, busy], [], LIMITS) == (
+        "sandbox: file access outside the submission"
+    )
+    own_read = {k: v for k, v in copy_read.items() if k != "forked"}
+    assert sandbox.sandbox_status([own_read, crowded], [], LIMITS) == (
+        "sandbox: file access outside the submission"
+    )
 
 
 def test_sandbox_uids_never_collide_across_grading_processes():

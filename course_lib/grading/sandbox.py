@@ -393,15 +393,35 @@ def _errno_of(evalue: str) -> int | None:
     return None
 
 
+def _process_limit_hit(records: list[dict], limits: Limits) -> bool:
+    """Whether the journal shows the process limit reached: as many process creations as the
+    limit (a fork bomb, even when nbgrader could not finish the cell), or the launcher's count of
+    tasks alive at once (sampled every 0.2 s from outside the sandbox) within two of it, for a
+    bomb whose copies of the kernel kept nbgrader waiting and said nothing else (two allows for
+    tasks that ended between the fork's failure and the sample)."""
+    calls = sum(1 for r in records if r.get("event") == "process")
+    peak = max(
+        (int(r.get("tasks_peak") or 0) for r in records if r.get("event") == "kernel.exit"),
+        default=0,
+    )
+    return calls >= limits.processes or peak >= limits.processes - 2
+
+
 def sandbox_status(
     records: list[dict], errors: list[tuple[str, str]], limits: Limits
 ) -> str | None:
     """One status from the journal's ``records`` and a notebook's ``errors`` (ename, evalue).
 
     What the submission tried comes first (network, files outside, signals), then the limit it hit
-    (memory, processes, bytes written, CPU). None when neither happened.
+    (memory, processes, bytes written, CPU). None when neither happened. Once the process limit
+    is hit, what the kernel's forked copies did is its consequence, not the attempt: a copy that
+    cannot start a thread formats a traceback through IPython, which looks for pyzmq's source by
+    a relative name (``_zmq.py``) along the way. Those records stay in the notes.
     """
+    bomb = _process_limit_hit(records, limits)
     for r in records:
+        if bomb and r.get("forked"):
+            continue
         kind = r.get("event")
         if kind == "network":
             return "sandbox: network"
@@ -409,22 +429,13 @@ def sandbox_status(
             return "sandbox: file access outside the submission"
         if kind == "signal outside":
             return "sandbox: signal to a process outside the kernel"
+    if bomb:
+        return "sandbox: process limit"
     # Process creation the submission asked for: a fork, or many subprocesses (the kernel itself
     # starts one to three at start-up).
     calls = [r.get("call") for r in records if r.get("event") == "process"]
     forked = any(c in ("os.fork", "os.forkpty", "os.posix_spawn") for c in calls)
     forked = forked or calls.count("subprocess.Popen") >= 10
-    if len(calls) >= limits.processes:  # a fork bomb, even when nbgrader could not finish the cell
-        return "sandbox: process limit"
-    # The launcher's count of tasks alive at once (sampled every 0.2 s, from outside the
-    # sandbox): a fork bomb whose copies of the kernel kept nbgrader waiting says nothing else.
-    # Two below the limit allows for tasks that ended between the fork's failure and the sample.
-    peak = max(
-        (int(r.get("tasks_peak") or 0) for r in records if r.get("event") == "kernel.exit"),
-        default=0,
-    )
-    if peak >= limits.processes - 2:
-        return "sandbox: process limit"
     for ename, evalue in errors:
         number = _errno_of(evalue)
         if ename == "MemoryError" or "can't allocate memory" in evalue:

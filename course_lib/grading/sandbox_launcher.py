@@ -335,7 +335,10 @@ def _install_audit_hook(journal: int, allowed_read: list[str], allowed_write: li
         counts[key] = counts.get(key, 0) + 1
         if counts[key] > MAX_EVENTS_PER_KIND:
             return
-        line = json.dumps({"event": kind, "pid": os.getpid(), **fields}, default=repr)
+        fields = {"event": kind, "pid": os.getpid(), **fields}
+        if os.getpid() != own:  # a forked copy of the kernel (a fork bomb's, or the student's)
+            fields["forked"] = True
+        line = json.dumps(fields, default=repr)
         try:
             os.write(journal, (line[:1000] + "\n").encode())
         except OSError:
