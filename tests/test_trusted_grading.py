@@ -208,16 +208,48 @@ def test_a_check_that_overruns_fails_even_if_it_returned():
     def patient(student):
         student()
 
-    def swallows():
-        end = time.perf_counter() + 0.6
-        while time.perf_counter() < end:
+    def swallows():  # computes for 0.6 s of CPU time, catching every interruption
+        end = time.thread_time() + 0.6
+        while True:
             try:
-                time.sleep(0.01)
+                while time.thread_time() < end:
+                    sum(range(10**5))
+                return
             except BaseException:  # noqa: S110 (the point of the test)
                 pass
 
     (result,) = grader.evaluate(swallows)
-    assert result.points == 0 and "longer than" in result.message
+    assert result.points == 0 and "took longer than 0.2 s of CPU time" in result.message
+    assert result.cpu_seconds >= 0.6
+
+
+def test_a_check_that_waits_is_stopped_by_the_wall_clock_and_a_crowded_machine_is_not():
+    """The limit is CPU time: sleeping costs none, so a wall-clock backstop stops code that waits,
+    and code that waits less than the backstop passes (as it would on a machine whose cores other
+    gradings share: the same CPU time, more wall time)."""
+    import time
+
+    grader = Grader("waits")
+
+    @grader.check(points=1, time_limit=0.2, wall_limit=0.6)
+    def strict(student):
+        student(10.0)
+
+    @grader.check(points=1, time_limit=0.2)
+    def default_backstop(student):
+        student(0.5)
+
+    def sleeps(seconds):
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
+            time.sleep(0.01)
+
+    strict_result, default_result = grader.evaluate(sleeps)
+    assert strict_result.points == 0 and "waited longer than 0.6 s" in strict_result.message
+    assert strict_result.seconds < 2
+    assert default_result.points == 1, default_result.message  # 0.5 s of wall, ~0 of CPU
+    with pytest.raises(ValueError, match="wall_limit"):
+        grader.check(points=1, time_limit=5, wall_limit=1)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -368,6 +400,17 @@ def test_attack_battery_lab1(outside_tmp, listening_port):
     assert original and read_checks(regrade / "checks.csv", "ref_plain") == original
     rows = read_rows(regrade / "grades.csv")
     assert rows["ref_plain"]["seed"] == read_rows(out / "grades.csv")["ref_plain"]["seed"]
+    # and in place: that row is graded again with its recorded seed, every other row is kept
+    kept = read_rows(out / "grades.csv")
+    similar = (out / "similarity.csv").read_text()
+    again = []
+    pipeline.autograde(
+        LAB1, subs, out, jobs=1, timeout=30, root=ROOT, only=["ref_plain"], on_done=again.append
+    )
+    assert [g.student for g in again] == ["ref_plain"]
+    assert read_rows(out / "grades.csv") == kept
+    assert read_checks(out / "checks.csv", "ref_plain") == original
+    assert (out / "similarity.csv").read_text() == similar
 
 
 # ----------------------------------------------------------------------------------------------
@@ -531,7 +574,7 @@ def test_an_autograded_kernel_stops_when_a_check_swallows_every_interruption(tmp
         "import time\n"
         "from course_lib.grading.checks import Grader\n"
         "grader = Grader('stubborn')\n"
-        "@grader.check(points=1, time_limit=0.2)\n"
+        "@grader.check(points=1, time_limit=0.2, wall_limit=0.2)\n"
         "def patient(student):\n"
         "    student()\n"
         "def swallow():\n"

@@ -20,6 +20,12 @@ nbgrader reads as partial credit. The hidden block of the same cell adds
 Nothing here writes to stderr: warnings are recorded and reported on stdout, exceptions raised by
 the student's code become a failed check with a one-line message, and a check that runs past its
 time limit is interrupted (SIGALRM, on the main thread) and scores 0.
+
+A time limit is CPU time of the thread that runs the check, so that the verdict does not depend on
+how busy the machine is (two gradings sharing a core take twice the wall time, the same CPU time)
+nor on the library's worker threads (BLAS, torch). Code that waits instead of computing (a sleep, a
+read from a pipe) is stopped by a wall-clock backstop, :data:`WALL_FACTOR` times the limit plus
+:data:`WALL_SLACK` seconds.
 """
 
 from __future__ import annotations
@@ -114,8 +120,10 @@ class Check:
         name: short description shown to the student.
         points: points awarded when the check passes (all or nothing).
         run: ``run(student_fn)``; returns normally when the check passes, raises otherwise.
-        time_limit: seconds the check may take, student code included.
+        time_limit: CPU seconds (of the thread running it) the check may take, student code
+            included.
         hidden: hidden checks run only in the hidden-tests block of a test cell.
+        wall_limit: wall-clock seconds it may take (None: :func:`wall_backstop` of the limit).
     """
 
     name: str
@@ -123,6 +131,12 @@ class Check:
     run: Callable[[Callable], object]
     time_limit: float = 10.0
     hidden: bool = False
+    wall_limit: float | None = None
+
+    @property
+    def wall_seconds(self) -> float:
+        """The wall-clock backstop, s."""
+        return wall_backstop(self.time_limit) if self.wall_limit is None else self.wall_limit
 
 
 @dataclass
@@ -133,9 +147,10 @@ class CheckResult:
     points: float
     max_points: float
     message: str = ""
-    seconds: float = 0.0
+    seconds: float = 0.0  # wall clock
     hidden: bool = False
     unchecked: bool = False  # the course had no stored expectation: not the answer's fault
+    cpu_seconds: float = 0.0  # of the thread that ran the check
 
     @property
     def passed(self) -> bool:
@@ -195,14 +210,31 @@ class Grader:
 
         return expectations.lookup(self, args, kwargs, key, using)
 
-    def check(self, points: float, *, time_limit: float = 10.0, hidden: bool = False, name=None):
-        """Decorator registering ``fn(student)`` as a check worth ``points``."""
+    def check(
+        self,
+        points: float,
+        *,
+        time_limit: float = 10.0,
+        hidden: bool = False,
+        name=None,
+        wall_limit: float | None = None,
+    ):
+        """Decorator registering ``fn(student)`` as a check worth ``points``.
+
+        ``time_limit`` is in CPU seconds; ``wall_limit`` (default :func:`wall_backstop`) in
+        seconds of the wall clock.
+        """
         if points <= 0:
             raise ValueError(f"a check must be worth a positive number of points, got {points}")
+        if wall_limit is not None and wall_limit < time_limit:
+            raise ValueError(
+                f"a check's wall_limit ({wall_limit:g} s) is below its CPU limit ({time_limit:g} s)"
+            )
 
         def register(fn):
             title = name or fn.__name__.replace("_", " ")
-            self.checks.append(Check(title, float(points), fn, float(time_limit), hidden))
+            wall = None if wall_limit is None else float(wall_limit)
+            self.checks.append(Check(title, float(points), fn, float(time_limit), hidden, wall))
             return fn
 
         return register
@@ -285,7 +317,7 @@ def run_check(check: Check, student: Callable, grader: str = "") -> CheckResult:
     """
     from course_lib.grading.expectations import ExpectationMissing
 
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), thread_cpu_seconds()
     unchecked = False
     caught: list[warnings.WarningMessage] = []
     token = _CONTEXT.set(CheckContext(grader, check.name, check.hidden))
@@ -295,16 +327,19 @@ def run_check(check: Check, student: Callable, grader: str = "") -> CheckResult:
         with (
             warnings.catch_warnings(record=True) as caught,
             contextlib.redirect_stderr(sys.stdout),
-            time_limit(check.time_limit),
+            time_limit(check.time_limit, check.wall_seconds),
         ):
             warnings.simplefilter("always")
             check.run(student)
         message = ""
         points = check.points
-        if check.time_limit and time.perf_counter() - start > check.time_limit:
+        if check.time_limit and (
+            thread_cpu_seconds() - start_cpu > check.time_limit
+            or time.perf_counter() - start > check.wall_seconds
+        ):
             raise CheckTimeout()
     except CheckTimeout:
-        points, message = 0.0, f"took longer than {check.time_limit:g} s (infinite loop?)"
+        points, message = 0.0, _overrun_message(check, time.perf_counter() - start)
     except NotImplementedError:
         points, message = 0.0, "not implemented yet (the function raises NotImplementedError)"
     except ExpectationMissing as error:  # the release's defect, reported as such
@@ -328,7 +363,18 @@ def run_check(check: Check, student: Callable, grader: str = "") -> CheckResult:
         time.perf_counter() - start,
         check.hidden,
         unchecked,
+        thread_cpu_seconds() - start_cpu,
     )
+
+
+def _overrun_message(check: Check, wall: float) -> str:
+    """What the student reads when ``check`` ran past a limit (``wall`` seconds so far)."""
+    if wall > check.wall_seconds:
+        return (
+            f"waited longer than {check.wall_seconds:g} s without finishing (its limit is "
+            f"{check.time_limit:g} s of CPU time): is it sleeping, or waiting for input?"
+        )
+    return f"took longer than {check.time_limit:g} s of CPU time (infinite loop?)"
 
 
 def describe_exception(error: BaseException) -> str:
@@ -342,34 +388,87 @@ def describe_exception(error: BaseException) -> str:
     return f"your code raised {type(error).__name__}: {error}{where}"
 
 
+WALL_FACTOR = 4.0  # a check may wait this many times its CPU limit...
+WALL_SLACK = 30.0  # ...plus this many seconds (a machine four times oversubscribed still passes)
+
+
+def wall_backstop(cpu_seconds: float) -> float:
+    """The wall-clock seconds a check with a CPU limit of ``cpu_seconds`` may take."""
+    return WALL_FACTOR * cpu_seconds + WALL_SLACK
+
+
+def thread_cpu_seconds(ident: int | None = None) -> float:
+    """CPU time (user + system, s) of the thread ``ident`` (default: the calling thread): other
+    processes and the library's worker threads do not count. Falls back to the process's CPU
+    time where threads have no clock."""
+    try:
+        if ident is None:
+            return time.thread_time()
+        return time.clock_gettime(time.pthread_getcpuclockid(ident))
+    except (AttributeError, OSError):
+        return time.process_time()
+
+
+POLL_SECONDS = 0.05  # how often the watcher reads the clocks, and re-interrupts after a limit
+
+
 @contextlib.contextmanager
-def time_limit(seconds: float):
-    """Raise :class:`CheckTimeout` in the block after ``seconds`` (main thread, Unix only)."""
+def time_limit(seconds: float, wall_seconds: float | None = None):
+    """Raise :class:`CheckTimeout` in the block once the main thread has used ``seconds`` of CPU
+    time, or ``wall_seconds`` (default :func:`wall_backstop`) have passed (main thread, Unix only).
+
+    A watcher thread reads both clocks every :data:`POLL_SECONDS` and interrupts the main thread
+    with SIGALRM, again at every poll after the limit: code that catches one interruption gets
+    the next. Past :data:`OVERRUN_GRACE` more seconds an autograded kernel is stopped.
+    """
     usable = (
         seconds
         and seconds > 0
-        and hasattr(signal, "setitimer")
+        and hasattr(signal, "pthread_kill")
         and threading.current_thread() is threading.main_thread()
     )
     if not usable:
         yield
         return
+    wall_seconds = wall_backstop(seconds) if wall_seconds is None else wall_seconds
+
+    done = threading.Event()
 
     def on_alarm(signum, frame):
-        raise CheckTimeout()
+        if not done.is_set():  # a late interruption of a block that has ended is dropped
+            raise CheckTimeout()
+
+    main = threading.main_thread().ident
+    start, start_cpu = time.perf_counter(), thread_cpu_seconds(main)
+
+    def watch():
+        over_since = None
+        while not done.wait(POLL_SECONDS):
+            now = time.perf_counter()
+            if over_since is None and (
+                thread_cpu_seconds(main) - start_cpu > seconds or now - start > wall_seconds
+            ):
+                over_since = now
+            if over_since is not None:
+                if now - over_since > OVERRUN_GRACE:
+                    _stop_overrun_kernel(seconds)
+                with contextlib.suppress(OSError):  # the main thread may just have ended
+                    signal.pthread_kill(main, signal.SIGALRM)
 
     previous = signal.signal(signal.SIGALRM, on_alarm)
-    # After the limit, interrupt again every 50 ms: code that catches one interruption gets the next.
-    signal.setitimer(signal.ITIMER_REAL, seconds, 0.05)
-    watchdog = threading.Timer(seconds + OVERRUN_GRACE, _stop_overrun_kernel, (seconds,))
-    watchdog.daemon = True
-    watchdog.start()
+    watcher = threading.Thread(target=watch, name="check-time-limit", daemon=True)
+    watcher.start()
     try:
         yield
     finally:
-        watchdog.cancel()
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        done.set()
+        watcher.join()
+        _let_pending_signals_run()  # with on_alarm still installed: Python would print a warning
+        signal.signal(signal.SIGALRM, previous)  # (stderr) for one caught by the default handler
+
+
+def _let_pending_signals_run() -> None:
+    """A Python-level call: the interpreter runs the handlers of signals that arrived before it."""
 
 
 OVERRUN_GRACE = 10.0  # seconds past a check's limit before an autograded kernel is stopped
