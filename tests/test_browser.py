@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import functools
 import http.server
 import re
@@ -159,10 +160,15 @@ def test_lecture_pages_show_figures_play_animations_and_typeset_maths(site, page
         assert figures > 0, f"{source.name}: its cached outputs hold no figure"
         page.goto(f"{url}/lectures/{source.stem}.html", wait_until="networkidle")
         assert "Outputs computed on" in page.inner_text("body"), source.name
-        shown = page.evaluate(
+        count_shown = (
             "Array.from(document.querySelectorAll('img')).filter("
             "i => i.complete && i.naturalWidth > 0 && !i.closest('.animation')).length"
         )
+        from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+        with contextlib.suppress(PlaywrightTimeout):  # a busy machine decodes images late
+            page.wait_for_function(f"({count_shown}) >= {figures}", timeout=30_000)
+        shown = page.evaluate(count_shown)
         assert shown >= figures, f"{source.name}: {shown} of {figures} figures shown"
         players = page.locator(".animation")
         assert players.count() == animations, source.name
