@@ -415,7 +415,7 @@ def test_a_class_on_the_hub_from_release_to_feedback(hub, browser, tmp_path):
     output = run_in_terminal(
         teach, f"course autograde lab01 ~/course/submitted --jobs 2 --out {grades_dir}", 420
     )
-    assert "2 submissions graded" in output, output[-2000:]
+    assert "2 submission(s) graded now, 2 rows in all" in output, output[-2000:]
     lap("autograded")
     hub_grades = read_grades(course / "grades-lab01" / "grades.csv")
     # The direct run, with the same seeds, runs while the students fetch their feedback.

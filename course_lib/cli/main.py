@@ -204,7 +204,10 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="ID",
-        help="grade only this student (repeatable)",
+        help=(
+            "grade only this student (repeatable), again if --out has a row for them (same "
+            "seed); every other row is kept"
+        ),
     )
 
     bench = sub.add_parser(
@@ -385,7 +388,10 @@ def cmd_autograde(args) -> int:
         raise CourseError(f"submissions folder {args.submissions} does not exist")
     out = args.out or Path(f"{lab}-grades")
 
+    graded = []
+
     def report(grade):
+        graded.append(grade.student)
         print(
             f"  {grade.student}: {grade.total:g} / {grade.max_points:g} ({grade.status}, "
             f"{grade.seconds:.1f} s)",
@@ -411,7 +417,10 @@ def cmd_autograde(args) -> int:
         only=args.student,
         scheduler=args.scheduler,
     )
-    print(f"{len(grades)} submissions graded; wrote {out / 'grades.csv'} and {out / 'feedback'}/")
+    print(
+        f"{len(graded)} submission(s) graded now, {len(grades)} rows in all; wrote "
+        f"{out / 'grades.csv'} and {out / 'feedback'}/"
+    )
     return 0
 
 

@@ -713,14 +713,17 @@ def autograde(
         sandbox: run each submission's kernel in the bubblewrap sandbox (:mod:`.sandbox`);
             without it, every row says so.
         seeds: grading seeds by student (a regrade); others get a fresh seed, recorded in the row.
-        only: grade only these students (ids as in ``submissions``).
+        only: grade only these students (ids as in ``submissions``), again if ``out`` has their
+            rows already (with the seed their row recorded, unless ``seeds`` gives one); the
+            CSVs and the gradebook keep every other student's row as it was.
         scheduler: a Dask scheduler address or file (default ``$COURSE_DASK_SCHEDULER``): grade
             on that cluster instead of local processes (:class:`course_lib.executor.Executor`).
             Its workers need this course installed, bubblewrap, and ``submissions`` and ``out``
             on a shared file system.
 
     Returns:
-        The list of :class:`StudentGrade`, one per student folder, sorted by student.
+        The list of :class:`StudentGrade`, one per student folder with a row in ``out`` (every
+        folder, unless ``only`` graded some of a new output folder), sorted by student.
     """
 
     root = root or course_root()
@@ -730,7 +733,6 @@ def autograde(
         unknown = sorted(set(only) - {s.student for s in subs})
         if unknown:
             raise PipelineError(f"no student folder for {', '.join(unknown)} in {submissions}")
-        subs = [s for s in subs if s.student in set(only)]
     if sandbox:
         from course_lib.grading import sandbox as sandbox_module
 
@@ -743,7 +745,7 @@ def autograde(
     out.mkdir(parents=True, exist_ok=True)
     with _output_lock(out):
         return _autograde_locked(
-            lab, subs, out, jobs, timeout, root, on_done, sandbox, seeds, scheduler
+            lab, subs, out, jobs, timeout, root, on_done, sandbox, seeds, scheduler, only
         )
 
 
@@ -766,7 +768,9 @@ def _output_lock(out: Path):
         handle.close()
 
 
-def _autograde_locked(lab, subs, out, jobs, timeout, root, on_done, sandbox, seeds, scheduler):
+def _autograde_locked(
+    lab, subs, out, jobs, timeout, root, on_done, sandbox, seeds, scheduler, only=None
+):
     """:func:`autograde` once ``out`` is created and locked."""
     from course_lib.executor import Executor, ExecutorError, TaskError
     from course_lib.grading import manual
@@ -783,12 +787,19 @@ def _autograde_locked(lab, subs, out, jobs, timeout, root, on_done, sandbox, see
         journal = Journal(out / "journal", identity=identity)
     except JournalError as error:
         raise PipelineError(str(error)) from None
-    done = journal.done()
+    before = journal.rows()
+    if only:  # a regrade of these students in place, with the seeds their rows recorded
+        todo = [s for s in subs if s.student in set(only)]
+        for sub in todo:
+            recorded = before.get(sub.student, {}).get("seed")
+            if sub.student not in seeds and recorded is not None:
+                seeds[sub.student] = int(recorded)
+    else:
+        todo = [s for s in subs if s.student not in before]
     work = Path(tempfile.mkdtemp(prefix=".work-", dir=out))  # on the output's (shared) disk
     try:
         template = grading_template(lab, root, work)
         spec = lab_spec(template / "release" / lab / f"{lab}.ipynb", lab)
-        todo = [s for s in subs if s.student not in done]
         grading_jobs = [
             GradingJob(
                 sub,
@@ -823,6 +834,7 @@ def _autograde_locked(lab, subs, out, jobs, timeout, root, on_done, sandbox, see
                 f"{error}; the rows finished so far are kept: run the same command to resume"
             ) from None
         rows = journal.rows()
+        subs = [s for s in subs if s.student in rows]  # all, unless `only` began a new folder
         grades = [StudentGrade(**rows[s.student]) for s in subs]
         if spec.manual:
             manual.update_class_gradebook(out / manual.CLASS_COURSE, template, spec, grades)
