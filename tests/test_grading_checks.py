@@ -197,3 +197,20 @@ def test_stored_expectations_are_found_by_their_inputs_not_their_bytes(monkeypat
     assert results[1].unchecked and "no fault of your answer" in results[1].message
     assert "[NOT CHECKED] shifted inputs" in format_report("exp_sum", results)
     expectations._loaded.pop("lab_test", None)
+
+
+def test_without_a_thread_to_spare_the_limit_falls_back_to_the_process_clock(monkeypatch):
+    """A kernel at its process limit cannot start the watcher thread: the check is still stopped
+    at its CPU limit (by the process's CPU timer) instead of failing to start."""
+    import threading
+
+    def refuse(self):
+        raise RuntimeError("can't start new thread")
+
+    def loops(x):
+        while True:
+            pass
+
+    monkeypatch.setattr(threading.Thread, "start", refuse)
+    results = make_grader().evaluate(loops, "hidden")
+    assert results[0].points == 0 and "took longer than 0.5 s of CPU time" in results[0].message

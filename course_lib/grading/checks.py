@@ -457,14 +457,23 @@ def time_limit(seconds: float, wall_seconds: float | None = None):
 
     previous = signal.signal(signal.SIGALRM, on_alarm)
     watcher = threading.Thread(target=watch, name="check-time-limit", daemon=True)
-    watcher.start()
+    try:
+        watcher.start()
+    except RuntimeError:  # no thread to spare (a process limit reached): the kernel's CPU clock
+        watcher, previous_prof = None, signal.signal(signal.SIGPROF, on_alarm)
+        signal.setitimer(signal.ITIMER_PROF, seconds, POLL_SECONDS)
     try:
         yield
     finally:
         done.set()
-        watcher.join()
+        if watcher is None:
+            signal.setitimer(signal.ITIMER_PROF, 0)
+        else:
+            watcher.join()
         _let_pending_signals_run()  # with on_alarm still installed: Python would print a warning
         signal.signal(signal.SIGALRM, previous)  # (stderr) for one caught by the default handler
+        if watcher is None:
+            signal.signal(signal.SIGPROF, previous_prof)
 
 
 def _let_pending_signals_run() -> None:
