@@ -9,6 +9,8 @@
 - :mod:`~course_lib.robots.pipeline`: :class:`BalancerConfig` (a whole run) and
   :func:`train_balancer`;
 - :mod:`~course_lib.robots.transfer`: evaluation on ``course/UpkiePyBullet-v0``;
+- :mod:`~course_lib.robots.jitter`: what a Gaussian policy's samples put on the motors, against
+  its mean (lecture 6, section 7);
 - :mod:`~course_lib.robots.demo`: the training part of ``course demo``.
 """
 
