@@ -26,6 +26,8 @@ BENCH_MODULES = {
     "robots": "course_lib.robots.bench",
     "ddp": "benchmarks.bench_ddp",  # box-DDP against Crocoddyl's box-FDDP (instructor edition)
     "mpc": "benchmarks.bench_mpc",  # receding-horizon MPC: mismatch, real-time (instructor edition)
+    "ppo-ablation": "benchmarks.bench_ppo_ablation",  # our PPO and SB3's, same settings (issue 29)
+    "sysid": "benchmarks.bench_sysid",  # the Upkie-like model identified from PyBullet (issue 26)
 }
 BENCH_TOPICS = tuple(BENCH_MODULES)
 
@@ -220,7 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--quick", action="store_true", help="a shorter run (smaller sizes)")
     bench.add_argument(
-        "--seeds", type=int, default=None, help="seeds per method, for benchmarks that take it (rl)"
+        "--seeds",
+        type=int,
+        default=None,
+        help="seeds per method, for benchmarks that take it (rl, ppo-ablation)",
     )
     bench.add_argument("--out", type=Path, default=None, help="where to write the JSON")
 

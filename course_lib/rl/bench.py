@@ -75,13 +75,33 @@ def run_final(config, name: str, target: float, seed: int = 99_999) -> dict:
     return row
 
 
-def run_sb3(env_id: str, seed: int, total_timesteps: int = 100_000) -> dict:
-    """SB3 PPO with the zoo's CartPole hyperparameters, stopped by the same evaluation rule."""
+def run_sb3(
+    env_id: str,
+    seed: int,
+    total_timesteps: int = 100_000,
+    rule: dict | None = None,
+    name: str = "sb3_ppo",
+    normalize_obs: bool = False,
+    **ppo_changes,
+) -> dict:
+    """SB3 PPO with the zoo's CartPole hyperparameters, stopped by the same evaluation rule.
+
+    Args:
+        rule: the evaluation rule, keys of :data:`~course_lib.rl.presets.CARTPOLE_EVAL`
+            (default: that rule). Evaluations happen at the start of a rollout, when
+            ``model.num_timesteps`` (``n_envs`` per vector step) is at least ``eval_every`` past
+            the last one and the last ``trigger_episodes`` training episodes average
+            ``eval_trigger``: the points where our trainer evaluates with the same rule.
+        name: the row's ``algo``; ppo_changes: keyword arguments of ``PPO`` that replace the
+            zoo's (e.g. ``clip_range_vf=0.2``).
+        normalize_obs: train in SB3's ``VecNormalize(norm_obs=True, norm_reward=False)``
+            (evaluations then see observations normalized by its current statistics).
+    """
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 
-    rule = presets.CARTPOLE_EVAL
+    rule = presets.CARTPOLE_EVAL if rule is None else rule
     zoo = presets.ZOO_CARTPOLE_PPO
     start = time.perf_counter()
 
@@ -110,8 +130,9 @@ def run_sb3(env_id: str, seed: int, total_timesteps: int = 100_000) -> dict:
             self.last_eval = steps
             if self.eval_env is None:
                 self.eval_env = make_vec_env(env_id, rule["eval_episodes"])
+            policy = _Normalized(self.model, env) if normalize_obs else self.model
             self.score = float(
-                np.mean(evaluate(self.model, self.eval_env, rule["eval_episodes"], 10_000))
+                np.mean(evaluate(policy, self.eval_env, rule["eval_episodes"], 10_000))
             )
             if self.score >= rule["solved_threshold"]:
                 self.solved_steps, self.solved_time = steps, time.perf_counter() - start
@@ -120,30 +141,45 @@ def run_sb3(env_id: str, seed: int, total_timesteps: int = 100_000) -> dict:
             return self.solved_steps is None
 
     env = sb3_make_vec_env(env_id, n_envs=zoo["n_envs"], seed=seed)
-    model = PPO(
-        "MlpPolicy",
-        env,
-        n_steps=zoo["n_steps"],
-        batch_size=zoo["batch_size"],
-        gae_lambda=zoo["gae_lambda"],
-        gamma=zoo["gamma"],
-        n_epochs=zoo["n_epochs"],
-        ent_coef=zoo["ent_coef"],
-        learning_rate=lambda remaining: remaining * zoo["learning_rate"],
-        clip_range=lambda remaining: remaining * zoo["clip_range"],
-        seed=seed,
-        device="cpu",
-        verbose=0,
-    )
+    if normalize_obs:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        env = VecNormalize(env, norm_obs=True, norm_reward=False)
+    settings = {
+        "n_steps": zoo["n_steps"],
+        "batch_size": zoo["batch_size"],
+        "gae_lambda": zoo["gae_lambda"],
+        "gamma": zoo["gamma"],
+        "n_epochs": zoo["n_epochs"],
+        "ent_coef": zoo["ent_coef"],
+        "learning_rate": lambda remaining: remaining * zoo["learning_rate"],
+        "clip_range": lambda remaining: remaining * zoo["clip_range"],
+        **ppo_changes,
+    }
+    model = PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **settings)
     callback = SolvedCallback()
     model.learn(total_timesteps=total_timesteps, callback=callback)
     seconds = (
         callback.solved_time if callback.solved_steps is not None else time.perf_counter() - start
     )
     env.close()
+    if callback.eval_env is not None:
+        callback.eval_env.close()
     return _row(
-        "sb3_ppo", seed, callback.solved_steps, seconds, model.num_timesteps, None, callback.score
+        name, seed, callback.solved_steps, seconds, model.num_timesteps, None, callback.score
     )
+
+
+class _Normalized:
+    """An SB3 model that acts on raw observations through a ``VecNormalize``'s statistics."""
+
+    def __init__(self, model, vec_normalize):
+        self.model, self.vec_normalize = model, vec_normalize
+
+    def predict(self, obs, deterministic: bool = True):
+        return self.model.predict(
+            self.vec_normalize.normalize_obs(obs), deterministic=deterministic
+        )
 
 
 def summarize(rows: list[dict]) -> dict:

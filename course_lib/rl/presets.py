@@ -1,8 +1,10 @@
 """Tuned training configurations (the hyperparameters reported in benchmarks/RESULTS.md).
 
 ``ZOO_CARTPOLE_PPO`` is rl-baselines3-zoo's PPO setting for CartPole-v1, used for SB3 in the
-benchmark. The others are ours, tuned by hand (a few dozen runs each) on seeds 0-4, which are also
-the benchmark's seeds: its numbers are in-sample for our settings, as they are for the zoo's.
+benchmark (and for ours in :func:`zoo_cartpole_ppo`). The others are ours, tuned by hand (a few
+dozen runs each) on seeds 0-4, which are also the benchmark's seeds: its numbers are in-sample for
+our settings, as they are for the zoo's. :func:`cartpole_ppo_efficient` (issue 29) was tuned on
+seeds 0-9 and checked on seeds 10-19.
 """
 
 from __future__ import annotations
@@ -63,6 +65,52 @@ def cartpole_ppo(env_id: str = "CartPole-v1", **changes) -> TrainConfig:
         **CARTPOLE_EVAL,
     )
     return config.replace(**changes)
+
+
+def zoo_cartpole_ppo(env_id: str = "CartPole-v1", **changes) -> TrainConfig:
+    """:data:`ZOO_CARTPOLE_PPO` in our trainer: 8 envs x 32 steps, 20 epochs of the whole batch.
+
+    The settings SB3 runs with in the benchmarks, so that ours and SB3 can be compared with the
+    same hyperparameters (``benchmarks/bench_ppo_ablation.py``); judged by :data:`CARTPOLE_EVAL`.
+    Everything the zoo does not set is SB3's default, which is also ours (max_grad_norm 0.5,
+    vf_coef 0.5, advantages standardized, 64x64 tanh actor and critic, no observation
+    normalization).
+    """
+    zoo = ZOO_CARTPOLE_PPO
+    config = TrainConfig(
+        algo="ppo",
+        env_id=env_id,
+        num_envs=zoo["n_envs"],
+        n_steps=zoo["n_steps"],
+        batch_size=zoo["batch_size"],
+        n_epochs=zoo["n_epochs"],
+        gamma=zoo["gamma"],
+        gae_lambda=zoo["gae_lambda"],
+        learning_rate=zoo["learning_rate"],
+        lr_schedule="linear",
+        clip_range=zoo["clip_range"],
+        clip_schedule="linear",
+        ent_coef=zoo["ent_coef"],
+        total_timesteps=zoo["n_timesteps"],
+        **CARTPOLE_EVAL,
+    )
+    return config.replace(**changes)
+
+
+def cartpole_ppo_efficient(env_id: str = "CartPole-v1", **changes) -> TrainConfig:
+    """The zoo's PPO for CartPole with three changes: lr 5e-3, 10 epochs, observation normalization.
+
+    8 envs x 32 steps (the zoo's rollouts, so evaluations fall where SB3's do), 10 epochs of the
+    whole 256-sample batch (half the zoo's Adam steps per rollout), lr 5e-3 and clip range 0.2
+    both linear to 0, running observation normalization, gamma 0.98, lambda 0.8. The ablation of
+    ``benchmarks/bench_ppo_ablation.py`` (issue 29) found the zoo's lr of 1e-3 and the missing
+    observation normalization to cost the most env steps; with both changed, 10 epochs suffice.
+    Tuned on seeds 0-9 (about twenty settings tried), checked on seeds 10-19
+    (``benchmarks/RESULTS.md``). Judged by :data:`CARTPOLE_EVAL`.
+    """
+    return zoo_cartpole_ppo(env_id, n_epochs=10, learning_rate=5e-3, normalize_obs=True).replace(
+        **changes
+    )
 
 
 def cartpole_vpg(env_id: str = "CartPole-v1", **changes) -> TrainConfig:

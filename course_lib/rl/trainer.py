@@ -39,6 +39,9 @@ from course_lib.rl.policies import ActorCritic
 from course_lib.rl.vector import as_vector_env, make_vec_env
 from course_lib.viz.progress import progress
 
+#: Adam's epsilon (SB3's and CleanRL's for PPO; torch's default is 1e-8).
+ADAM_EPS = 1e-5
+
 
 @dataclass
 class TrainResult:
@@ -322,7 +325,7 @@ def train(
     generator = torch.Generator().manual_seed(noise_seed)
     rng = np.random.default_rng(batch_seed)
     optimizer = torch.optim.Adam(
-        policy.parameters(), lr=config.learning_rate, eps=1e-5, foreach=True
+        policy.parameters(), lr=config.learning_rate, eps=ADAM_EPS, foreach=True
     )
     buffer = RolloutBuffer(vec, config.n_steps, seed=env_seed)
     log = TrainingLog(config.log_dir)

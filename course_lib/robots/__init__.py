@@ -9,6 +9,8 @@
 - :mod:`~course_lib.robots.pipeline`: :class:`BalancerConfig` (a whole run) and
   :func:`train_balancer`;
 - :mod:`~course_lib.robots.transfer`: evaluation on ``course/UpkiePyBullet-v0``;
+- :mod:`~course_lib.robots.sysid`: the Upkie-like model's parameters identified from PyBullet
+  recordings (``course bench sysid``);
 - :mod:`~course_lib.robots.demo`: the training part of ``course demo``.
 """
 
