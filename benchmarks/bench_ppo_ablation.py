@@ -2,7 +2,8 @@
 evaluation, then one implementation difference at a time in our trainer.
 
 ``python benchmarks/bench_ppo_ablation.py [--quick] [--seeds N] [--out FILE]`` is
-``course bench ppo-ablation`` (JSON: ``benchmarks/results/ppo-ablation.json``).
+``course bench ppo-ablation`` (JSON: ``benchmarks/results/ppo-ablation.json``); the script also
+takes ``--first-seed K`` (held-out seeds), ``--rows NAME...`` and ``--journal FILE`` (resume).
 
 Why. ``course bench rl`` compares our PPO with *our* hyperparameters (16 envs x 64 steps, 6 epochs,
 lr 5e-3) against SB3 with rl-baselines3-zoo's (8 x 32, 20 epochs, lr 1e-3): it cannot say whether
