@@ -3,7 +3,9 @@ evaluation, then one implementation difference at a time in our trainer.
 
 ``python benchmarks/bench_ppo_ablation.py [--quick] [--seeds N] [--out FILE]`` is
 ``course bench ppo-ablation`` (JSON: ``benchmarks/results/ppo-ablation.json``); the script also
-takes ``--first-seed K`` (held-out seeds), ``--rows NAME...`` and ``--journal FILE`` (resume).
+takes ``--first-seed K`` (held-out seeds), ``--rows NAME...``, ``--journal FILE`` (resume) and
+``--upkie`` (:func:`run_upkie`: ours and SB3 with ``presets.upkie_like_ppo`` on the Upkie-like
+balancer, through :func:`run_sb3_like`; JSON ``ppo-ablation-upkie.json``).
 
 Why. ``course bench rl`` compares our PPO with *our* hyperparameters (16 envs x 64 steps, 6 epochs,
 lr 5e-3) against SB3 with rl-baselines3-zoo's (8 x 32, 20 epochs, lr 1e-3): it cannot say whether
@@ -61,6 +63,7 @@ from course_lib.rl.advantages import gae  # noqa: E402
 from course_lib.rl.bench import cartpole_id, run_ours, run_sb3  # noqa: E402
 
 BOOTSTRAP_RESAMPLES = 10_000
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "ppo-ablation.json"
 
 
 # -- the plug-ins that switch a difference without touching the trainer -----------------------
@@ -377,7 +380,7 @@ def settings_check(env_id: str) -> list[dict]:
             )
     rows.append(
         (
-            "init: largest |bias|",
+            "init: largest absolute bias",
             max(float(m.bias.detach().abs().max()) for m in sb3_pi + sb3_vf),
             max(float(m.bias.detach().abs().max()) for m in ours_pi + ours_vf),
         )
@@ -535,20 +538,180 @@ def run(
         "first_seed": first_seed,
         "quick": quick,
         "date": time.strftime("%Y-%m-%d %H:%M", time.localtime(started)),
-        "machine": {
-            "platform": platform.platform(),
-            "processor": platform.processor() or platform.machine(),
-            "cpus": _cpus(),
-            "torch": torch.__version__,
-            "sb3": _sb3_version(),
-            "threads": 1,
-        },
+        "machine": _machine(),
         "rule": presets.CARTPOLE_EVAL,
         "row_changes": {r.name: r.what for r in rows},
         "settings": settings,
         "rows": results,
         "summary": summarize(results),
         "bench_seconds": round(time.time() - started, 1),
+    }
+
+
+def run_sb3_like(config, name: str) -> dict:
+    """SB3 PPO with the settings and the evaluation rule of one of our ``TrainConfig``s.
+
+    Every PPO setting of ``config`` is passed on (``n_envs`` single envs in a ``DummyVecEnv``,
+    ``VecNormalize(norm_obs=True, norm_reward=False)`` for ``normalize_obs``, ``log_std_init``
+    and ``hidden`` through ``policy_kwargs``); the evaluation follows the config's rule
+    (``eval_every``, ``eval_episodes``, ``eval_seed``, ``eval_trigger``, ``solved_threshold``,
+    ``solved_length``) at the start of each rollout, where our trainer evaluates after its update.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from course_lib.rl.bench import VecNormalizedPolicy
+    from course_lib.rl.evaluation import evaluate
+    from course_lib.rl.trainer import _is_solved  # the trainer's own rule
+    from course_lib.rl.vector import make_vec_env
+
+    if config.algo != "ppo" or config.value_steps or config.reward_scale != 1.0:
+        raise ValueError("run_sb3_like: PPO configs without value_steps or reward_scale only")
+    start = time.perf_counter()
+
+    def schedule(value, kind):
+        return (lambda remaining: remaining * value) if kind == "linear" else value
+
+    class Rule(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.last_eval, self.solved_steps, self.solved_time = -math.inf, None, 0.0
+            self.score, self.eval_env = math.nan, None
+
+        def _on_rollout_start(self) -> None:
+            steps = self.model.num_timesteps
+            if steps == 0 or steps - self.last_eval < config.eval_every:
+                return
+            if config.eval_trigger is not None:
+                recent = [
+                    i["r"] for i in list(self.model.ep_info_buffer)[-config.trigger_episodes :]
+                ]
+                if not recent or np.mean(recent) < config.eval_trigger:
+                    return
+            self.last_eval = steps
+            if self.eval_env is None:
+                self.eval_env = make_vec_env(config.env_id, config.eval_episodes)
+            policy = VecNormalizedPolicy(self.model, env) if config.normalize_obs else self.model
+            returns, lengths = evaluate(
+                policy, self.eval_env, config.eval_episodes, config.eval_seed, return_lengths=True
+            )
+            self.score = float(np.mean(returns))
+            if _is_solved(config, self.score, int(lengths.min())):
+                self.solved_steps, self.solved_time = steps, time.perf_counter() - start
+
+        def _on_step(self) -> bool:
+            return self.solved_steps is None
+
+    env = sb3_make_vec_env(config.env_id, n_envs=config.num_envs, seed=config.seed)
+    if config.normalize_obs:
+        env = VecNormalize(env, norm_obs=True, norm_reward=False)
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size or config.num_envs * config.n_steps,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        learning_rate=schedule(config.learning_rate, config.lr_schedule),
+        clip_range=schedule(config.clip_range, config.clip_schedule),
+        ent_coef=config.ent_coef,
+        vf_coef=config.vf_coef,
+        max_grad_norm=config.max_grad_norm or math.inf,
+        target_kl=config.target_kl,
+        normalize_advantage=config.normalize_advantage,
+        policy_kwargs={
+            "log_std_init": config.log_std_init,
+            "net_arch": {"pi": list(config.hidden), "vf": list(config.hidden)},
+        },
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+    rule = Rule()
+    model.learn(total_timesteps=config.total_timesteps, callback=rule)
+    seconds = rule.solved_time if rule.solved_steps is not None else time.perf_counter() - start
+    env.close()
+    if rule.eval_env is not None:
+        rule.eval_env.close()
+    return {
+        "algo": name,
+        "seed": config.seed,
+        "solved": rule.solved_steps is not None,
+        "steps_to_threshold": rule.solved_steps,
+        "wall_time_s": round(seconds, 3),
+        "timesteps": model.num_timesteps,
+        "episodes_to_threshold": None,
+        "final_eval": rule.score,
+        "reset_share": 0.0,
+    }
+
+
+def run_upkie(seeds: int = 5, first_seed: int = 0) -> dict:
+    """Ours and SB3 with :func:`presets.upkie_like_ppo` on ``course/UpkieLike-v0``: the same
+    settings, budget (5e5 steps) and rule (every 20000 steps, solved when all 10 evaluation
+    episodes last 2000 steps), interleaved seed by seed."""
+    import gymnasium as gym
+
+    import course_lib  # noqa: F401  (registers the course envs)
+    from course_lib.rl.trainer import train
+
+    torch.set_num_threads(1)
+    env_id = "course/UpkieLike-v0"
+    if env_id not in gym.registry:
+        raise ValueError(f"{env_id} is not registered")
+    warm = presets.upkie_like_ppo(total_timesteps=4096, solved_length=None, eval_every=0)
+    train(warm, show_progress=False)
+    run_sb3_like(warm.replace(total_timesteps=2048), "warmup")
+    rows = []
+    started = time.time()
+    for seed in range(first_seed, first_seed + seeds):
+        config = presets.upkie_like_ppo(seed=seed)
+        result = train(config, show_progress=False)
+        rows.append(
+            {
+                "algo": "ours_upkie_like",
+                "seed": seed,
+                "solved": result.solved,
+                "steps_to_threshold": result.solved_timesteps,
+                "wall_time_s": round(result.solved_time if result.solved else result.wall_time, 3),
+                "timesteps": result.timesteps,
+                "episodes_to_threshold": result.solved_episodes,
+                "final_eval": result.evaluations[-1][2] if result.evaluations else math.nan,
+                "reset_share": round(
+                    (result.solved_episodes if result.solved else result.episodes)
+                    / (result.solved_timesteps if result.solved else result.timesteps),
+                    5,
+                ),
+            }
+        )
+        rows.append(run_sb3_like(config, "sb3_upkie_like"))
+    return {
+        "env_id": env_id,
+        "seeds": seeds,
+        "first_seed": first_seed,
+        "date": time.strftime("%Y-%m-%d %H:%M", time.localtime(started)),
+        "rows": rows,
+        "machine": _machine(),
+        "reference": "sb3_upkie_like",
+        "summary": summarize(rows, reference="sb3_upkie_like"),
+        "row_changes": {
+            "sb3_upkie_like": "SB3 with presets.upkie_like_ppo's settings",
+            "ours_upkie_like": "presets.upkie_like_ppo",
+        },
+    }
+
+
+def _machine() -> dict:
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": _cpus(),
+        "torch": torch.__version__,
+        "sb3": _sb3_version(),
+        "threads": 1,
     }
 
 
@@ -566,22 +729,23 @@ def _sb3_version() -> str:
 
 def format_table(results: dict) -> str:
     """The settings, the summary with intervals, then steps and wall time of every seed."""
+    machine = results.get("machine") or _machine()
+    reference = results.get("reference", "sb3_zoo")
     lines = [
         f"env {results['env_id']}, {results['seeds']} seeds, {results['date']}, "
-        f"{results['machine']['platform']}, {results['machine']['cpus']} cpus, torch "
-        f"{results['machine']['torch']}, SB3 {results['machine']['sb3']}, 1 thread",
-        "",
-        "| setting | SB3 | ours | same |",
-        "|---|---|---|---|",
+        f"{machine['platform']}, {machine['cpus']} cpus, torch "
+        f"{machine['torch']}, SB3 {machine['sb3']}, 1 thread",
     ]
-    for s in results["settings"]:
+    if results.get("settings"):
+        lines += ["", "| setting | SB3 | ours | same |", "|---|---|---|---|"]
+    for s in results.get("settings", ()):
         lines.append(
             f"| {s['setting']} | {s['sb3']} | {s['ours']} | {'yes' if s['same'] else 'no'} |"
         )
     lines += [
         "",
-        "| run | changes | solved | median steps [95% CI] | minus sb3_zoo [95% CI] "
-        "| median wall (s) | sb3_zoo wall / wall | reset share |",
+        f"| run | changes | solved | median steps [95% CI] | minus {reference} [95% CI] "
+        f"| median wall (s) | {reference} wall / wall | reset share |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, s in results["summary"].items():
@@ -595,7 +759,7 @@ def format_table(results: dict) -> str:
     seeds = sorted({r["seed"] for r in results["rows"]})
     for title, cell in (
         (
-            "steps to threshold (- : not solved in 1e5)",
+            "steps to threshold (- : not solved within the budget)",
             lambda r: _fmt(r["steps_to_threshold"], "d"),
         ),
         ("wall time (s)", lambda r: f"{r['wall_time_s']:.2f}"),
@@ -628,9 +792,18 @@ def main(argv: list[str] | None = None) -> int:
         "--journal", type=Path, default=None, help="JSON lines of results so far (resumes a run)"
     )
     parser.add_argument(
-        "--out", type=Path, default=ROOT / "benchmarks" / "results" / "ppo-ablation.json"
+        "--upkie", action="store_true", help="ours and SB3 with presets.upkie_like_ppo instead"
     )
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
+    if args.upkie:
+        results = run_upkie(seeds=args.seeds, first_seed=args.first_seed)
+        out = args.out.with_name("ppo-ablation-upkie.json") if args.out == DEFAULT_OUT else args.out
+        print(format_table(results))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(results, indent=2, default=str))
+        print(f"results written to {out}")
+        return 0
     results = run(
         quick=args.quick,
         seeds=args.seeds,

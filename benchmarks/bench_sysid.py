@@ -22,9 +22,9 @@ of several seeds, and measure the sim-to-sim gap before and after:
    half under zero command and half under random open-loop commands, 3 s at most: PyBullet
    against the nominal and each identified model; the gap is the mean ``|t_model - t_robot|``.
 4. **Transfer**: the LQR of :func:`course_lib.oc.lqr.upkie_balancer` designed on the nominal
-   model and on each identified one (regulating the pitch to the identified offset), run on the
-   PyBullet Upkie through ``evaluate_transfer``'s seeded starts (seed 0, 10 s, success = up and
-   within 0.5 m).
+   model and on each identified one (regulating the pitch to the identified offset), and as a
+   control the exciting balancer (the nominal LQR softened by hand), run on the PyBullet Upkie
+   through ``evaluate_transfer``'s seeded starts (seed 0, 10 s, success = up and within 0.5 m).
 
 ``run(quick=..., seeds=...)`` and ``format_table(results)`` follow the protocol of ``course
 bench`` (``course bench sysid``).
@@ -199,10 +199,18 @@ def run(quick: bool = False, seeds: int = 3, processes: int = 2) -> dict:
         "saturated_share": results["lqr_data"]["saturated_share"],
         **_transfer_row(lqr_nominal, episodes, processes),
     }
+    # A control: the exciting balancer (the LQR softened by hand, no identification).
+    results["transfer_exciting"] = {
+        "gain": exciting_balancer().gain.tolist(),
+        "saturated_share": None,  # filled from seed 0's balanced recording below
+        **_transfer_row(exciting_balancer(), episodes, processes),
+    }
     for seed in range(seeds):
         data = {k: _record(v) for k, v in experiments(seed, quick).items()}
         if seed == 0:
-            results["lqr_data"]["exciting_saturated_share"] = _saturated_share(data["balanced"])
+            share = _saturated_share(data["balanced"])
+            results["lqr_data"]["exciting_saturated_share"] = share
+            results["transfer_exciting"]["saturated_share"] = share
         row = {"recorded_steps": {k: int(d.lengths.sum()) for k, d in data.items()}, "fits": {}}
         for name, kinds in FIT_KINDS.items():
             fit = sysid.identify([data[k] for k in kinds])
@@ -278,7 +286,12 @@ def format_table(results: dict) -> str:
         "max drift (m) | wall time (s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    rows = [("nominal model", results["transfer_nominal"])] + [
+    rows = [("nominal model", results["transfer_nominal"])]
+    if "transfer_exciting" in results:
+        rows.append(
+            ("nominal model, rate and velocity gains x 0.3 by hand", results["transfer_exciting"])
+        )
+    rows += [
         (f"identified, seed {seed}", row["transfer"]) for seed, row in results["seeds"].items()
     ]
     for name, t in rows:

@@ -139,3 +139,14 @@ def test_sb3_runner_takes_the_rule_and_observation_normalization():
     row = run_sb3(cartpole_id(), 0, total_timesteps=512, rule=rule, name="x", normalize_obs=True)
     assert row["algo"] == "x" and row["timesteps"] >= 512
     assert np.isfinite(row["final_eval"])  # evaluated through VecNormalize's statistics
+
+
+def test_sb3_like_runner_follows_our_config_and_refuses_what_sb3_has_not():
+    config = presets.zoo_cartpole_ppo(
+        cartpole_id(), total_timesteps=512, eval_every=256, eval_trigger=None, solved_threshold=5.0
+    )
+    row = ablation.run_sb3_like(config, "sb3_like")
+    # 5 is reached by any policy (a CartPole episode lasts 8 steps or more): solved at the first evaluation, after the first rollout
+    assert row["solved"] and row["steps_to_threshold"] == 256 and row["algo"] == "sb3_like"
+    with pytest.raises(ValueError, match="value_steps"):
+        ablation.run_sb3_like(config.replace(value_steps=2), "x")

@@ -130,7 +130,7 @@ def run_sb3(
             self.last_eval = steps
             if self.eval_env is None:
                 self.eval_env = make_vec_env(env_id, rule["eval_episodes"])
-            policy = _Normalized(self.model, env) if normalize_obs else self.model
+            policy = VecNormalizedPolicy(self.model, env) if normalize_obs else self.model
             self.score = float(
                 np.mean(evaluate(policy, self.eval_env, rule["eval_episodes"], 10_000))
             )
@@ -170,7 +170,7 @@ def run_sb3(
     )
 
 
-class _Normalized:
+class VecNormalizedPolicy:
     """An SB3 model that acts on raw observations through a ``VecNormalize``'s statistics."""
 
     def __init__(self, model, vec_normalize):
