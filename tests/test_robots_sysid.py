@@ -1,7 +1,7 @@
 """System identification of the Upkie-like model (course_lib/robots/sysid.py).
 
 The numpy tests fit data that the model itself generated with known parameters: noise-free, the
-fit must give them back to 1e-6 (measured: 1e-9 relative); with measurement noise on every
+fit must give them back to 1e-6 (measured: 2e-10 relative); with measurement noise on every
 recorded state, within the stated tolerances. The PyBullet tests record a few episodes on the
 robot (one fixture for the module) and check what the benchmark reports at a larger scale: the
 fit lowers the prediction error on held-out episodes and the fall-time gap.
@@ -13,8 +13,6 @@ import numpy as np
 import pytest
 
 from course_lib.robots import sysid
-
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
 def _true_model():
@@ -63,9 +61,10 @@ def test_recovers_known_parameters_from_noise_free_model_data():
 
 def test_recovers_known_parameters_within_tolerance_under_measurement_noise():
     """Noise of 2 mrad, 1 mm, 0.02 rad/s and 0.01 m/s on every recorded state. Tolerances:
-    leg length 1%, damping and time constant 15%, offset 2 mrad (measured: 0.01%, 6%, 5%,
-    0.8 mrad). The noise on each window's initial state biases the output-error fit, which the
-    asymptotic std does not see (it is a lower bound: the module docstring)."""
+    leg length 2%, damping and time constant 5%, offset 1 mrad (measured: 0.58%, 0.83%, 0.91%,
+    0.10 mrad). The noise on each window's initial state biases the output-error fit, which the
+    asymptotic std does not see (for the leg it is 0.025%, 23 times below the error: a lower
+    bound, as the module docstring says)."""
     true = _true_model()
     clean = sysid.simulate(true, *_falls(true, 10, seed=0))
     noise = np.array([0.002, 0.001, 0.02, 0.01])
@@ -79,11 +78,11 @@ def test_recovers_known_parameters_within_tolerance_under_measurement_noise():
         "noisy model",
     )
     result = sysid.identify(noisy)
-    assert result.values["leg_length"] == pytest.approx(true.value("leg_length"), rel=0.01)
-    assert result.values["ground_damping"] == pytest.approx(60.0, rel=0.15)
+    assert result.values["leg_length"] == pytest.approx(true.value("leg_length"), rel=0.02)
+    assert result.values["ground_damping"] == pytest.approx(60.0, rel=0.05)
     tau = true.value("actuator_time_constant")
-    assert result.values["actuator_time_constant"] == pytest.approx(tau, rel=0.15)
-    assert result.values[sysid.PITCH_OFFSET] == pytest.approx(0.02, abs=0.002)
+    assert result.values["actuator_time_constant"] == pytest.approx(tau, rel=0.05)
+    assert result.values[sysid.PITCH_OFFSET] == pytest.approx(0.02, abs=0.001)
     # and the nominal model is outside those tolerances: the test could fail
     assert abs(sysid.nominal_model().value("leg_length") / true.value("leg_length") - 1) > 0.2
 
