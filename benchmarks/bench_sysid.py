@@ -54,8 +54,9 @@ from course_lib.robots.transfer import initial_states  # noqa: E402
 N_FALLS, N_BALANCED, N_FALL_TESTS = 20, 8, 16
 HELD_OUT_SEED, FALL_TEST_SEED = 9, 11
 #: The exciting balancer's gains relative to the LQR's: pitch and position as the LQR, pitch
-#: rate and velocity x 0.3 (the nominal LQR's full gains drive the PyBullet robot into a
-#: saturated 14 Hz oscillation, measured below; these keep its command within 2.3 m/s).
+#: rate and velocity x 0.3 (under the nominal LQR's full gains the PyBullet robot's command sits
+#: at its 3 m/s limit in a fast oscillation, 34% of the steps in the stored run; under these,
+#: 0% of them: ``results["lqr_data"]``).
 EXCITING_GAIN_SCALE = np.array([1.0, 1.0, 0.3, 0.3])
 FIT_KINDS = {"falls": ("falls",), "balanced": ("balanced",), "both": ("falls", "balanced")}
 
@@ -245,18 +246,110 @@ def _fmt_values(values: dict) -> str:
     return ", ".join(parts)
 
 
+UNITS = {"leg_length": "m", "ground_damping": "N s/m", "actuator_time_constant": "s"}
+
+
+def _spread(values, relative: bool = True) -> str:
+    """``mean +- std`` of a list of numbers (std with ``ddof=1``), with the std relative to the
+    mean when ``relative`` (not for the pitch offset, whose mean may be near 0)."""
+    v = np.asarray(values, dtype=float)
+    sd = float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
+    rel = f" ({sd / abs(np.mean(v)):.1%})" if relative else ""
+    return f"{np.mean(v):.4g} +- {sd:.2g}{rel}"
+
+
+def _share(x) -> str:
+    return "n/a" if x is None else f"{x:.1%}"
+
+
+def _fisher_p(a: dict, b: dict) -> float:
+    """Two-sided Fisher exact p-value of two transfer rows' successes out of their episodes."""
+    from scipy.stats import fisher_exact
+
+    table = [
+        [a["successes"], a["episodes"] - a["successes"]],
+        [b["successes"], b["episodes"] - b["successes"]],
+    ]
+    return float(fisher_exact(table)[1])
+
+
+def spread_tables(results: dict) -> str:
+    """Markdown tables over the data seeds: each fitted quantity per data kind (each seed's
+    value, mean +- std over seeds, the asymptotic std for comparison), and the held-out errors
+    and fall-time gaps (mean and range over seeds against the nominal model)."""
+    seeds = list(results["seeds"])
+    lines = [
+        f"Spread over the {len(seeds)} data seeds ({', '.join(seeds)}): std over seeds with "
+        "ddof = 1; the asymptotic std (square root of the diagonal of s^2 (J'J)^-1) averaged "
+        "over the seeds' fits:",
+        "",
+        "| fitted on | quantity | nominal | per seed | mean +- std over seeds (relative) | "
+        "asymptotic std (mean) | cost rise at +-10% (mean) | at a bound |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for kind in FIT_KINDS:
+        fits = [results["seeds"][s]["fits"][kind] for s in seeds]
+        for k in fits[0]["values"]:
+            vals = [f["values"][k] for f in fits]
+            bound = [s for s, f in zip(seeds, fits) if k in f["at_bound"]]
+            lines.append(
+                f"| {kind} | {k} ({UNITS.get(k, 'rad')}) | {fits[0]['nominal_values'][k]:.4g} | "
+                f"{' / '.join(f'{v:.4g}' for v in vals)} | "
+                f"{_spread(vals, relative=k != sysid.PITCH_OFFSET)} | "
+                f"{np.mean([f['std'][k] for f in fits]):.2g} | "
+                f"{100 * np.mean([f['sensitivity'][k] for f in fits]):.2g}% | "
+                f"{'seeds ' + ', '.join(bound) if bound else 'no'} |"
+            )
+    nom = results["nominal"]
+
+    def cell(now, before):
+        now = np.asarray(now, dtype=float)
+        return (
+            f"{np.mean(now):.3f} ({np.min(now):.3f}-{np.max(now):.3f}), "
+            f"{np.mean(now) / before - 1:+.0%}"
+        )
+
+    lines += [
+        "",
+        "| model | held-out error, falls | held-out error, balanced | fall-time gap (s) |",
+        "|---|---|---|---|",
+        f"| nominal | {nom['held_out_error']['falls']:.3f} | "
+        f"{nom['held_out_error']['balanced']:.3f} | {nom['fall_gap']['mean_abs_s']:.3f} |",
+    ]
+    for kind in FIT_KINDS:
+        fits = [results["seeds"][s]["fits"][kind] for s in seeds]
+        errors = [
+            cell([f["held_out_error"][h] for f in fits], nom["held_out_error"][h])
+            for h in ("falls", "balanced")
+        ]
+        gap = cell([f["fall_gap"]["mean_abs_s"] for f in fits], nom["fall_gap"]["mean_abs_s"])
+        lines.append(
+            f"| fitted on {kind}: mean (range) over seeds, change of the mean | "
+            f"{' | '.join(errors)} | {gap} |"
+        )
+    return "\n".join(lines)
+
+
 def format_table(results: dict) -> str:
-    """Markdown tables: the fits per seed and data kind, the fall-time gap, the transfer."""
+    """Markdown tables: the fits per seed and data kind, their spread over seeds
+    (:func:`spread_tables`), the fall-time gap, the transfer."""
     nom = results["nominal"]
     lines = [
         f"System identification of the Upkie-like model from PyBullet (started "
         f"{results['started']}, {results['machine']}; data seeds {results['data_seeds']}, "
         f"held-out seed {results['held_out_seed']}, fall tests seed {results['fall_test_seed']})",
         "",
-        "| data seed | fitted on | values (bound: at a bound) | std | held-out error falls / "
-        "balanced | fall-time gap (s) |",
-        "|---|---|---|---|---|---|",
-        f"| - | nominal | {_fmt_values(nom['values'])} | | "
+        "Recorded PyBullet steps per data seed (falls / balanced): "
+        + ", ".join(
+            f"seed {seed} {row['recorded_steps']['falls']} / {row['recorded_steps']['balanced']}"
+            for seed, row in results["seeds"].items()
+        )
+        + ".",
+        "",
+        "| data seed | fitted on | values (bound: at a bound) | std | windows | cost nominal -> "
+        "fitted | held-out error falls / balanced | fall-time gap (s) |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| - | nominal | {_fmt_values(nom['values'])} | | | | "
         f"{nom['held_out_error']['falls']:.3f} / {nom['held_out_error']['balanced']:.3f} | "
         f"{nom['fall_gap']['mean_abs_s']:.3f} |",
     ]
@@ -273,18 +366,24 @@ def format_table(results: dict) -> str:
         bound = f" (bound: {', '.join(f['at_bound'])})" if f["at_bound"] else ""
         lines.append(
             f"| {seed} | {name} | {_fmt_values(f['values'])}{bound} | {std} | "
+            f"{' + '.join(str(w) for w in f['windows'])} | "
+            f"{f['cost_nominal']:.3f} -> {f['cost']:.3f} | "
             f"{f['held_out_error']['falls']:.3f} / {f['held_out_error']['balanced']:.3f} | "
             f"{f['fall_gap']['mean_abs_s']:.3f} |"
         )
     lines += [
         "",
-        f"Saturated commands (|u| = 3 m/s): nominal LQR {results['lqr_data']['saturated_share']:.1%}"
-        f" of its steps, exciting balancer {results['lqr_data']['exciting_saturated_share']:.1%}.",
+        spread_tables(results),
+        "",
+        f"Saturated commands (|u| = 3 m/s): nominal LQR "
+        f"{_share(results['lqr_data']['saturated_share'])} of its steps, exciting balancer "
+        f"{_share(results['lqr_data']['exciting_saturated_share'])}.",
         "",
         "| LQR designed on | gain [pitch, p, pitch rate, v] | command saturated (perturbed, "
         "seed 0 starts) | success (up 10 s, within 0.5 m) | kept up | median drift (m) | "
-        "max drift (m) | wall time (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "max drift (m) | successes against the nominal's: Fisher exact p (two-sided) | "
+        "wall time (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     rows = [("nominal model", results["transfer_nominal"])]
     if "transfer_exciting" in results:
@@ -294,12 +393,14 @@ def format_table(results: dict) -> str:
     rows += [
         (f"identified, seed {seed}", row["transfer"]) for seed, row in results["seeds"].items()
     ]
+    base = results["transfer_nominal"]
     for name, t in rows:
         gain = ", ".join(f"{g:.2f}" for g in t["gain"][0])
+        p = "-" if t is base else f"{_fisher_p(t, base):.2f}"
         lines.append(
-            f"| {name} | [{gain}] | {t['saturated_share']:.1%} | {t['successes']}/"
+            f"| {name} | [{gain}] | {_share(t['saturated_share'])} | {t['successes']}/"
             f"{t['episodes']} | {t['kept_up']}/"
-            f"{t['episodes']} | {t['median_drift_m']:.3f} | {t['max_drift_m']:.3f} | "
+            f"{t['episodes']} | {t['median_drift_m']:.3f} | {t['max_drift_m']:.3f} | {p} | "
             f"{t['seconds']:.0f} |"
         )
     gap0 = nom["fall_gap"]["mean_abs_s"]

@@ -2,9 +2,10 @@
 
 The numpy tests fit data that the model itself generated with known parameters: noise-free, the
 fit must give them back to 1e-6 (measured: 2e-10 relative); with measurement noise on every
-recorded state, within the stated tolerances. The PyBullet tests record a few episodes on the
-robot (one fixture for the module) and check what the benchmark reports at a larger scale: the
-fit lowers the prediction error on held-out episodes and the fall-time gap.
+recorded state, within the stated tolerances. The windows, the fall-time gap and the bound flag
+are checked on hand-made episodes against answers worked out by hand. The PyBullet tests record
+a few episodes on the robot (one fixture for the module) and check what the benchmark reports at
+a larger scale: the fit lowers the prediction error on held-out episodes and the fall-time gap.
 """
 
 import dataclasses
@@ -101,10 +102,54 @@ def test_simulate_is_batched_and_records_falls():
         np.abs(together.states[np.arange(5), together.lengths, 0]) > 1.0
     )
     np.testing.assert_allclose(t, together.lengths * together.dt)
-    gap = sysid.fall_time_gap(together, together)
-    assert gap["mean_abs_s"] == 0.0
     slower = sysid.simulate(sysid.nominal_model(), states, commands)
     assert sysid.fall_time_gap(slower, together)["mean_abs_s"] > 0.01
+
+
+def _hand_made(lengths, fell, steps=10, dt=0.01):
+    """Episodes whose state at step t is ``[t, episode, 0, 0]`` (to read windows off)."""
+    n = len(lengths)
+    states = np.zeros((n, steps + 1, 4))
+    states[:, :, 0] = np.arange(steps + 1)
+    states[:, :, 1] = np.arange(n)[:, None]
+    return sysid.Trajectories(states, np.ones((n, steps)), lengths, fell, dt)
+
+
+def test_fall_time_gap_counts_an_episode_that_did_not_fall_at_the_recording_length():
+    """By hand: fall times 0.03 s and 0.08 s against 0.05 s and none (recorded 0.10 s)."""
+    model = _hand_made([3, 8], [True, True])
+    robot = _hand_made([5, 10], [True, False])
+    np.testing.assert_allclose(sysid.fall_times(robot), [0.05, np.inf])
+    gap = sysid.fall_time_gap(model, robot)
+    assert gap["mean_abs_s"] == pytest.approx((0.02 + 0.02) / 2)
+    assert gap["not_fallen_robot"] == 1 and gap["not_fallen_model"] == 0
+    with pytest.raises(ValueError, match="1 model episodes against 2"):
+        sysid.fall_time_gap(model.subset(slice(0, 1)), robot)
+
+
+def test_windows_stay_inside_each_episode():
+    """Episodes of 9 and 4 steps, horizon 3, stride 2: starts 0, 2, 4, 6 in the first (the last
+    window ends on the last recorded step, 6 + 3 = 9), only 0 in the second (2 + 3 > 4); from
+    step 2 on (skip), none in the second."""
+    traj = _hand_made([9, 4], [True, True])
+    x, u = sysid.windows(traj, horizon=3, stride=2)
+    assert x.shape == (5, 4, 4) and u.shape == (5, 3)
+    np.testing.assert_array_equal(x[:, 0, :2], [[0, 0], [2, 0], [4, 0], [6, 0], [0, 1]])
+    np.testing.assert_array_equal(x[:, :, 0] - x[:, :1, 0], np.tile(np.arange(4), (5, 1)))
+    x, _ = sysid.windows(traj, horizon=3, stride=2, skip=2)
+    np.testing.assert_array_equal(x[:, 0, :2], [[2, 0], [4, 0], [6, 0]])
+
+
+def test_a_fit_stopped_by_its_bound_says_so():
+    """The true leg is x 0.8 of the nominal; with bounds x [0.9, 1.1] the fit ends at x 0.9 and
+    reports it, and with the default bounds it does not."""
+    true = _true_model()
+    data = sysid.simulate(true, *_falls(true, 4, seed=0))
+    tight = sysid.identify(data, names=("leg_length",), factor_bounds=(0.9, 1.1))
+    assert tight.at_bound == ["leg_length"]
+    assert tight.factors()["leg_length"] == pytest.approx(0.9, rel=1e-3)
+    free = sysid.identify(data, names=("leg_length", sysid.PITCH_OFFSET))
+    assert free.at_bound == []
 
 
 def test_offset_controller_regulates_to_the_offset():
@@ -221,3 +266,23 @@ def test_fit_shrinks_the_fall_time_gap_on_pybullet(pybullet_data):
     assert tests.fell.all()
     # measured: 0.134 s -> 0.025 s (the nominal model falls 0.13-0.3 s late from small leans)
     assert after["mean_abs_s"] < 0.5 * before["mean_abs_s"], (before, after)
+
+
+def test_results_section_holds_the_tables_printed_from_the_stored_run():
+    """benchmarks/RESULTS.md's "System identification (issue 26)" pastes ``format_table`` of
+    benchmarks/results/sysid.json: every line of it, unedited."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("bench_sysid", root / "benchmarks/bench_sysid.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    results = json.loads((root / "benchmarks/results/sysid.json").read_text())
+    text = (root / "benchmarks/RESULTS.md").read_text()
+    section = text[text.index("## System identification (issue 26)") :]
+    section = section[: section.index("\n## ", 1)]
+    missing = [line for line in bench.format_table(results).splitlines() if line not in section]
+    assert not missing, missing[:3]
+    assert "| nominal model | [-9.50, -0.85, -1.11, -1.76] | 34.1% | 47/50 |" in section

@@ -30,19 +30,22 @@ designed on it regulates the pitch to the offset (:class:`OffsetController`).
 
 Which data. The PyBullet robot is not the model: its hips and knees are position servos that
 flex when the wheels jerk (the base, where the pitch is read, swings against the legs), and its
-centre of mass is not above the wheels at zero base pitch. So the best-fitting parameters depend on the
-experiment, and the benchmark (``benchmarks/RESULTS.md``, "System identification") measures
-three. *Open-loop falls* from near upright pin down the instability and the balance point: the
-fit shortens the leg to about 0.4 m, finds an offset of 0.01-0.03 rad and shrinks the fall-time
-gap. *Windows cut from balanced episodes* do not: the commands that kept the robot up do not
-keep a mismatched model up, and the model that diverges slowest (the longest leg, up to the
-bound) predicts them best, the known bias of an output-error fit of an unstable plant recorded
-in closed loop. (Under the nominal LQR the robot's command also sits at its 3 m/s limit a third
-of the time, a fast oscillation the model cannot produce; the exciting balancer of the benchmark
-uses softer gains.) This is also why the two exploratory grid fits of RESULTS disagreed:
-the one on 40-step open-loop predictions of closed-loop recordings went to its longest leg
-(x 1.5, the grid's edge), the one that simulated the controller in the loop to a short one
-(x 0.6), near what the falls give here (x 0.7).
+centre of mass is not above the wheels at zero base pitch. So the best-fitting parameters depend
+on the experiment, and the benchmark (``benchmarks/RESULTS.md``, section "System identification
+(issue 26)") measures three kinds of data. *Open-loop falls* from near upright pin down the
+instability and the balance point: the fit shortens the leg to 0.39-0.44 m (x 0.68-0.75), finds
+an offset of 0.012-0.029 rad and shrinks the fall-time gap; they do not determine the actuator
+time constant, which goes to its lower bound (the cost rises by about 0.001% when it moves by 10%).
+*Windows cut from balanced episodes* do not: the commands that kept the robot up do not keep a
+mismatched model up, and the model that diverges slowest (the longest leg, up to the bound)
+predicts them best, the known bias of an output-error fit of an unstable plant recorded in
+closed loop. (Under the nominal LQR the robot's command also sits at its 3 m/s limit a third of
+the time, a fast oscillation the model cannot produce; the exciting balancer of the benchmark
+uses softer gains.) This is also why the two earlier exploratory grid fits disagreed (RESULTS,
+section "Balancing Upkie": the bullet "Identifying the model from PyBullet" and, under "Earlier
+measurements", the bullet "The gap"): the one on 40-step open-loop predictions of closed-loop
+recordings went to its longest leg (x 1.5, the grid's edge), the one that simulated the
+controller in the loop to a short one (x 0.6), near what the falls give here (x 0.68-0.75).
 
 Why ``scipy.optimize.least_squares`` and not a hand-written Gauss-Newton: the course has its own
 (:mod:`course_lib.oc.gauss_newton`) for teaching; here the solver is a tool, and SciPy's
@@ -243,7 +246,8 @@ def perturbation(
 ) -> np.ndarray:
     """``(n, steps)`` exciting commands in m/s: random levels uniform in ``[-step_amplitude,
     step_amplitude]`` held ``hold`` steps, plus a linear chirp of amplitude ``chirp_amplitude``
-    sweeping ``band`` (Hz) over the episode from a random phase. One draw for all episodes."""
+    sweeping ``band`` (Hz) over the episode from a random phase. Each episode has its own
+    levels and phase, all drawn from ``rng`` (a generator or a seed)."""
     if n < 1 or steps < 1 or hold < 1 or not dt > 0:
         raise ValueError(
             f"perturbation: need n, steps, hold >= 1 and dt > 0, got {n}, {steps}, {hold}, {dt}"
@@ -336,12 +340,13 @@ def simulate(
 
 
 def _record_chunk(args):
-    """Record episodes on one env (runs in this process or a worker)."""
+    """Record episodes on one env (runs in this process or a worker); episode ``i`` of the
+    whole experiment is reset with ``seed=i`` whatever the chunk it falls in."""
     import gymnasium as gym
 
     import course_lib  # noqa: F401  (registers the environments in a worker)
 
-    env_id, states, extra, controller = args
+    env_id, index, states, extra, controller = args
     env = gym.make(env_id)
     n, T = extra.shape
     out = np.empty((n, T + 1, 4))
@@ -351,7 +356,7 @@ def _record_chunk(args):
     try:
         dt = float(env.unwrapped.dt)
         for i in range(n):
-            _, info = env.reset(seed=i, options={"state": states[i]})
+            _, info = env.reset(seed=int(index[i]), options={"state": states[i]})
             out[i, 0] = info["state"]
             for t in range(T):
                 u = np.float32(_command(controller, out[i, t][None], extra[i, t : t + 1])[0])
@@ -379,13 +384,14 @@ def record_pybullet(
     ``(n, T)``; open loop when ``controller`` is None), until the robot falls.
 
     PyBullet steps one robot at a time; ``processes > 1`` splits the episodes over worker
-    processes (the controller must then be picklable). The result does not depend on it.
+    processes (the controller must then be picklable). The result does not depend on it:
+    episode ``i`` is reset with ``seed=i`` in whichever process runs it.
     """
     states, extra = _check_experiment(states, perturbation_, "record_pybullet")
     if processes < 1:
         raise ValueError(f"record_pybullet: processes must be >= 1, got {processes}")
     chunks = [c for c in np.array_split(np.arange(len(states)), processes) if len(c)]
-    jobs = [(env_id, states[c], extra[c], controller) for c in chunks]
+    jobs = [(env_id, c, states[c], extra[c], controller) for c in chunks]
     if len(jobs) == 1:
         parts = [_record_chunk(jobs[0])]
     else:
@@ -575,7 +581,8 @@ def identify(
         nominal: the starting model (default :func:`nominal_model`).
         horizon: prediction horizon in steps (100 = 0.5 s at 200 Hz, about half a fall from
             rest); ``stride``, ``skip``: see :func:`windows`.
-        factor_bounds: bounds on fitted / nominal; offset_bound: on ``|offset|`` in rad.
+        factor_bounds: bounds on fitted / nominal; offset_bound: on ``|offset - nominal
+            offset|`` in rad.
         min_windows_per_parameter: less data than this many windows per fitted quantity raises.
         tol: ``least_squares``' ``ftol`` and ``xtol`` (a relative change of the cost or of the
             log-factors below this stops; the time constant's direction is often flat);
