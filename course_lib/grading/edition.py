@@ -37,6 +37,8 @@ LEFT_OUT_TESTS = {
     "test_executor.py",
     "test_trusted_grading.py",
     "test_concepts.py",  # the concept map is the instructor's docs/CONCEPTS.md
+    "test_rl_ablation.py",  # runs benchmarks/bench_ppo_ablation.py (not in the edition)
+    "test_results_tables.py",  # RESULTS.md against benchmarks/*.py (not in the edition)
 }
 # Measured results that lectures read (7: the seed sweep; 10: the learn-or-optimize benchmark):
 # numbers, not answers, and a lecture without them stops at that section.

@@ -11,6 +11,8 @@
 - :mod:`~course_lib.robots.transfer`: evaluation on ``course/UpkiePyBullet-v0``;
 - :mod:`~course_lib.robots.jitter`: what a Gaussian policy's samples put on the motors, against
   its mean (lecture 6, section 7);
+- :mod:`~course_lib.robots.sysid`: the Upkie-like model's parameters identified from PyBullet
+  recordings (``course bench sysid``);
 - :mod:`~course_lib.robots.demo`: the training part of ``course demo``.
 """
 
