@@ -414,9 +414,9 @@ def sandbox_status(
 
     What the submission tried comes first (network, files outside, signals), then the limit it hit
     (memory, processes, bytes written, CPU). None when neither happened. Once the process limit
-    is hit, what the kernel's forked copies did is its consequence, not the attempt: a copy that
-    cannot start a thread formats a traceback through IPython, which looks for pyzmq's source by
-    a relative name (``_zmq.py``) along the way. Those records stay in the notes.
+    is hit, what the kernel's forked copies did is its consequence, not the attempt (CI saw a
+    fork bomb journal reads of ``_zmq.py``, pyzmq's source by its relative name, as its copies
+    failed). Those records stay in the notes.
     """
     bomb = _process_limit_hit(records, limits)
     for r in records:
