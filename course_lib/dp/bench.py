@@ -163,15 +163,15 @@ def compare_solvers(n: int, *, repeats: int = 3, with_policy_iteration: bool = T
 
     ours = lambda r: r.values  # noqa: E731
     its = lambda r: r.iterations  # noqa: E731
-    add("value iteration", "course_lib", "sup-norm rule, tol 1e-6",
+    add("value iteration", "course_lib", "sup-norm rule, residual <= 1e-6",
         lambda: value_iteration(mdp, _tol(mdp, "sup"), V0=V0), ours, its)  # fmt: skip
-    add("value iteration", "course_lib", "span rule + shift, tol 1e-6",
+    add("value iteration", "course_lib", "span rule + shift, residual <= 1e-6",
         lambda: value_iteration(mdp, _tol(mdp, "span"), V0=V0, stopping="span"), ours, its)  # fmt: skip
     eps = 2 * b / (1 - b) * TOL
-    add("value iteration", "quantecon", f"epsilon {eps:.3g} (sup-norm tol 1e-6)",
+    add("value iteration", "quantecon", f"epsilon {eps:.3g} (sup-norm residual <= 1e-6)",
         lambda: ddp.value_iteration(v_init=V0, epsilon=eps, max_iter=10**6),
         lambda r: r.v, lambda r: r.num_iter)  # fmt: skip
-    add("modified policy iteration", "course_lib", "20 sweeps, span rule + shift, tol 1e-6",
+    add("modified policy iteration", "course_lib", "20 sweeps, span rule + shift, residual <= 1e-6",
         lambda: modified_policy_iteration(mdp, _tol(mdp, "span"), sweeps=20, stopping="span"), ours, its)  # fmt: skip
     for factor in (1.0, 0.1, 0.01):
         eps = factor * b / (1 - b) * TOL
@@ -215,6 +215,21 @@ def large_solve(n: int) -> dict:
     return out
 
 
+def tol_as_error(n: int = 201) -> dict:
+    """What ``value_iteration(mdp, TOL)`` does on the ``n x n`` grid: ``tol`` is a guaranteed
+    error to V* (the table's rows stop on a residual of ``TOL`` instead, a looser tol)."""
+    mdp = pendulum_swingup(n, n, N_TORQUES, DISCOUNT).mdp
+    out = {"grid": f"{n}x{n}", "tol": TOL}
+    for rule in ("sup", "span"):
+        res = value_iteration(mdp, TOL, stopping=rule)
+        out[rule] = {
+            "iterations": int(res.iterations),
+            "residual": bellman_residual(mdp, res.values),
+            "residual_rule_tol": _tol(mdp, rule),
+        }
+    return out
+
+
 def run(quick: bool = False) -> dict:
     """Run the benchmark; ``quick`` keeps it to about a minute (fewer grids and repeats)."""
     copy_bytes = 200_000_000 if quick else 400_000_000
@@ -253,6 +268,7 @@ def run(quick: bool = False) -> dict:
         else:
             results["large_solve"] = large_solve(1000)
     results["copy_bandwidth_bytes_per_s"] = [bandwidth, memory_bandwidth(copy_bytes)]
+    results["tol_as_error"] = tol_as_error()
     results["done_when"] = done_when(results)
     return results
 
@@ -329,6 +345,18 @@ def format_table(results: dict) -> str:
             lines.append(
                 f"- {rule} rule: {r['seconds']:.1f} s, {r['iterations']} sweeps, residual {r['residual']:.2e}, "
                 f"{r['backups_per_second']:.3g} backups/s"
+            )
+    if "tol_as_error" in results:
+        te = results["tol_as_error"]
+        lines += [
+            "",
+            f"`value_iteration(mdp, tol={te['tol']:g})` on {te['grid']}, tol a guaranteed error to V*:",
+        ]
+        for rule in ("sup", "span"):
+            r = te[rule]
+            lines.append(
+                f"- {rule} rule: {r['iterations']} sweeps, residual {r['residual']:.2e} (the table's "
+                f"residual rule is tol {r['residual_rule_tol']:.3g})"
             )
     d = results["done_when"]
     lines += [
