@@ -149,7 +149,10 @@ def test_upkie_mpc_recovers_from_a_lean_faster_than_real_time():
     assert abs(pitch) < 0.02 and abs(position) < 0.1, run.states[-1]
     assert np.max(np.abs(run.controls)) <= 0.5
     assert run.cost < 1.1 * optimum.cost, (run.cost, optimum.cost)  # measured: 3.60 vs 3.49
-    assert run.cpu_real_time_factor > 1.5, run.summary()  # measured: 2.1 mean CPU ms of 5
+    # Faster than real time in CPU seconds, the claim of lecture 10: 2.1 CPU ms per 5 ms step on
+    # a quiet machine, 3.6 ms (factor 1.39) in a CI rehearsal at load 5-6, where the cores' caches
+    # are shared (2026-12-24); a margin above 1 would test the machine's load, not the MPC.
+    assert run.cpu_real_time_factor > 1.0, run.summary()
 
 
 def test_upkie_shifted_warm_start_cuts_iterations_against_a_cold_start():
