@@ -36,3 +36,14 @@ def browser():
         )
         yield browser
         browser.close()
+
+
+@pytest.fixture
+def torch_one_thread():
+    """Torch on one thread for the test, then as it was (tests that compare with SB3 time both)."""
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)

@@ -11,13 +11,7 @@ from benchmarks import bench_ppo_ablation as ablation
 from course_lib.rl import gae, normalize_advantages, presets, train
 from course_lib.rl.bench import cartpole_id, run_sb3
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def test_zoo_preset_is_the_zoo_settings_under_the_cartpole_rule():

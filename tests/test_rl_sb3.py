@@ -2,18 +2,11 @@
 
 import numpy as np
 import pytest
-import torch
 
 from course_lib.rl import evaluate
 from course_lib.rl.bench import cartpole_id, run_sb3
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def test_sb3_ppo_trains_briefly_on_course_cartpole():
